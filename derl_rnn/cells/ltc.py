@@ -1,0 +1,46 @@
+"""Liquid time-constant cell (report section 1.3 and eq. 5, Hasani & Lechner).
+
+    dx_i/dt = -x_i / tau_i + f_i (A_i - x_i),
+    f_i = tanh(sum_j W_in_ij I_j + sum_j W_rec_ij x_j + mu_i)
+
+tau_i = softplus(tau_raw_i) > 0, initialised to 1; A_i (the reversal potential,
+"bias" in the report) is free, initialised U(-1, 1); mu is the shared bias weight.
+The effective decay rate is 1/tau_i + f_i: with tanh (the report's choice, not
+the sigmoid of Hasani et al.) it turns negative where f_i < -1/tau_i, and there
+x_i grows; at the initial tau = 1 it is >= 0 everywhere.
+
+Semi-implicit step (Hasani et al.'s fused solver): x <- (x + h f A) / (1 + h (1/tau + f)).
+Its denominator is >= 1 - h + h/tau > 0 for h <= 1, so it never divides by zero
+at dt / unfolds <= 1; it is cheaper than rk4 (one f per sub-step) but only first order.
+"""
+import keras
+import tensorflow as tf
+
+from derl_rnn.cells.ctrnn import CTRNNCell
+from derl_rnn.cells.ode import Params
+
+
+@keras.saving.register_keras_serializable(package="derl_rnn")
+class LTCCell(CTRNNCell):
+    """LTC neuron layer; the only cell that also has the semi-implicit solver."""
+
+    def build(self, input_shape) -> None:
+        super().build(input_shape)
+        self.reversal = self.add_weight(shape=(self.units,), initializer=keras.initializers.RandomUniform(-1.0, 1.0),
+                                        name="reversal")
+
+    @property
+    def dynamics_weights(self) -> list:
+        return super().dynamics_weights + [self.reversal]
+
+    def _terms(self, x: tf.Tensor, inputs: tf.Tensor, params: Params) -> tuple:
+        w_in, w_rec, mu, tau_raw, reversal = params
+        return tf.tanh(self.synapse(x, inputs, w_in, w_rec, mu)), 1.0 / tf.nn.softplus(tau_raw), reversal
+
+    def dynamics(self, x: tf.Tensor, inputs: tf.Tensor, params: Params) -> tf.Tensor:
+        f, inv_tau, reversal = self._terms(x, inputs, params)
+        return -x * inv_tau + f * (reversal - x)
+
+    def semi_implicit_step(self, x: tf.Tensor, inputs: tf.Tensor, params: Params, h: float) -> tf.Tensor:
+        f, inv_tau, reversal = self._terms(x, inputs, params)
+        return (x + h * f * reversal) / (1.0 + h * (inv_tau + f))

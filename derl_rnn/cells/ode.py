@@ -1,0 +1,247 @@
+"""ODE solvers and gradients shared by the continuous-time cells.
+
+A cell's state obeys dx/dt = f(x, I, params) with the input I held fixed over one
+environment step of length ``dt``. This module integrates that over the step:
+
+- ``euler`` / ``rk4``: ``unfolds`` fixed sub-steps of size dt/unfolds;
+- ``semi_implicit``: the fused LTC step x <- (x + h f A) / (1 + h (1/tau + f))
+  (Hasani et al.), which only exists for the LTC, so the cell supplies it;
+- ``dopri``: adaptive Dormand-Prince from tensorflow-probability (rtol, atol),
+  ``unfolds`` only sets its first step size dt/unfolds.
+
+Gradients (``grad``):
+
+- ``bptt``: plain autodiff through the solver steps (exact gradient of the
+  discretised map, memory grows with the number of steps);
+- ``adjoint``: adjoint sensitivity, memory independent of the number of steps.
+  For euler/rk4 it is the hand-written ``_adjoint_solve`` below: it integrates
+  the augmented system (x, a, dL/dI, dL/dparams) backwards over the step with the
+  same stepper, starting from the stored state at the end of the env step (each
+  env step is its own checkpoint). For dopri it is TFP's own adjoint.
+
+The weights go in as explicit tensors (``params``), never captured by closure:
+inside ``keras.layers.RNN`` under ``tf.function`` a custom gradient that closes
+over variables fails to build its backward pass (see DESIGN.md).
+"""
+from __future__ import annotations
+
+import dataclasses
+import functools
+from typing import Callable, Optional, Sequence
+
+import keras
+import tensorflow as tf
+import tensorflow_probability as tfp
+from keras import ops
+
+SOLVERS = ("euler", "rk4", "semi_implicit", "dopri")
+GRADS = ("bptt", "adjoint")
+
+Params = Sequence[tf.Tensor]
+# f(x, inputs, params) -> dx/dt; must use only its arguments (no captured weights).
+Dynamics = Callable[[tf.Tensor, tf.Tensor, Params], tf.Tensor]
+# step(x, inputs, params, h) -> x after one sub-step of size h.
+Step = Callable[[tf.Tensor, tf.Tensor, Params, float], tf.Tensor]
+_Deriv = Callable[[list], list]
+
+
+@dataclasses.dataclass(frozen=True)
+class OdeOptions:
+    """How a cell integrates over one env step; validated on construction."""
+
+    solver: str = "rk4"
+    unfolds: int = 6
+    grad: str = "bptt"
+    rtol: float = 1e-3
+    atol: float = 1e-3
+    dt: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.solver not in SOLVERS:
+            raise ValueError(f"unknown solver {self.solver!r}; choose from {', '.join(SOLVERS)}")
+        if isinstance(self.unfolds, bool) or not isinstance(self.unfolds, int) or self.unfolds < 1:
+            raise ValueError(f"unfolds must be an int >= 1, got {self.unfolds!r}")
+        if self.grad not in GRADS:
+            raise ValueError(f"unknown grad {self.grad!r}; choose from {', '.join(GRADS)}")
+        for name in ("rtol", "atol", "dt"):
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or isinstance(value, bool) or not value > 0:
+                raise ValueError(f"{name} must be a number > 0, got {value!r}")
+        if self.solver == "semi_implicit" and self.grad == "adjoint":
+            raise ValueError(
+                "grad 'adjoint' needs solver euler, rk4 or dopri; "
+                "'semi_implicit' is not the flow of an ODE, so it has no continuous adjoint"
+            )
+
+
+def _axpy(s: list, h: float, k: list) -> list:
+    return [si + h * ki for si, ki in zip(s, k)]
+
+
+def _euler(deriv: _Deriv, s: list, h: float) -> list:
+    return _axpy(s, h, deriv(s))
+
+
+def _rk4(deriv: _Deriv, s: list, h: float) -> list:
+    k1 = deriv(s)
+    k2 = deriv(_axpy(s, h / 2, k1))
+    k3 = deriv(_axpy(s, h / 2, k2))
+    k4 = deriv(_axpy(s, h, k3))
+    return [si + (h / 6) * (a + 2 * b + 2 * c + d) for si, a, b, c, d in zip(s, k1, k2, k3, k4)]
+
+
+_STEPPERS = {"euler": _euler, "rk4": _rk4}
+
+
+def _run(stepper: Callable, deriv: _Deriv, s: list, h: float, steps: int) -> list:
+    # ``steps`` is small and static: a Python loop unrolls into one graph, which
+    # is faster than tf.while_loop for a handful of steps and XLA-friendly.
+    for _ in range(steps):
+        s = stepper(deriv, s, h)
+    return s
+
+
+def _adjoint_solve(
+    f: Dynamics, stepper: Callable, x0: tf.Tensor, inputs: tf.Tensor, params: Params, h: float, steps: int
+) -> tf.Tensor:
+    """Fixed-step solve whose gradient comes from the backward augmented ODE."""
+
+    @tf.custom_gradient
+    def solve(x0, inputs, *params):
+        x1 = _run(stepper, lambda s: [f(s[0], inputs, params)], [x0], h, steps)[0]
+
+        def grad_fn(dx1):
+            wrt = [inputs, *params]
+
+            def augmented(s):
+                x, a = s[0], s[1]
+                with tf.GradientTape() as tape:
+                    tape.watch([x, *wrt])
+                    dx = f(x, inputs, params)
+                vjps = tape.gradient(dx, [x, *wrt], output_gradients=a,
+                                     unconnected_gradients=tf.UnconnectedGradients.ZERO)
+                return [dx] + [-g for g in vjps]
+
+            start = [x1, dx1] + [tf.zeros_like(w) for w in wrt]
+            return _run(stepper, augmented, start, -h, steps)[1:]
+
+        return x1, grad_fn
+
+    return solve(x0, inputs, *params)
+
+
+def _dopri_solve(f: Dynamics, x0: tf.Tensor, inputs: tf.Tensor, params: Params, options: OdeOptions) -> tf.Tensor:
+    solver = tfp.math.ode.DormandPrince(
+        rtol=options.rtol, atol=options.atol, first_step_size=options.dt / options.unfolds
+    )
+    t0 = tf.constant(0.0, x0.dtype)
+    times = tf.constant([options.dt], x0.dtype)
+
+    def ode_fn(t, x, inputs, params):
+        return f(x, inputs, params)
+
+    if options.grad == "adjoint":
+        results = solver.solve(ode_fn, t0, x0, solution_times=times,
+                               constants={"inputs": inputs, "params": tuple(params)})
+    else:
+        # TFP's public ``solve`` always differentiates by its adjoint; its
+        # ``_solve`` is the same adaptive loop without that custom gradient, so
+        # autodiff goes through the accepted and rejected Runge-Kutta steps.
+        results = solver._solve(ode_fn=functools.partial(ode_fn, inputs=inputs, params=tuple(params)),
+                                initial_time=t0, initial_state=x0, solution_times=times)
+    return results.states[-1]
+
+
+def integrate(
+    f: Dynamics,
+    x0: tf.Tensor,
+    inputs: tf.Tensor,
+    params: Params,
+    options: OdeOptions,
+    semi_implicit_step: Optional[Step] = None,
+) -> tf.Tensor:
+    """State after one env step of length ``options.dt``, starting from ``x0``."""
+    params = tuple(params)
+    h = options.dt / options.unfolds
+    if options.solver == "dopri":
+        return _dopri_solve(f, x0, inputs, params, options)
+    if options.solver == "semi_implicit":
+        if semi_implicit_step is None:
+            raise ValueError("solver 'semi_implicit' is only defined for the LTC cell")
+        x = x0
+        for _ in range(options.unfolds):
+            x = semi_implicit_step(x, inputs, params, h)
+        return x
+    stepper = _STEPPERS[options.solver]
+    if options.grad == "adjoint":
+        return _adjoint_solve(f, stepper, x0, inputs, params, h, options.unfolds)
+    return _run(stepper, lambda s: [f(s[0], inputs, params)], [x0], h, options.unfolds)[0]
+
+
+class OdeCell(keras.layers.Layer):
+    """Base of the continuous-time cells: state x, output x, x(t+dt) = solve(dx/dt = f).
+
+    It owns the synapse weights every family shares, the pre-activation
+    ``inputs @ w_in + x @ w_rec + bias``. Subclasses add their own weights in
+    ``build``, extend ``dynamics_weights`` (the tensors ``dynamics`` receives, in
+    order) and define ``dynamics``; only the LTC defines ``semi_implicit_step``.
+    ``start_state`` lets a non-recurrent cell (Neural ODE) start each env step
+    from its input instead of the carried state.
+    """
+
+    semi_implicit_step: Optional[Step] = None
+
+    def __init__(
+        self,
+        units: int,
+        solver: str = "rk4",
+        unfolds: int = 6,
+        grad: str = "bptt",
+        rtol: float = 1e-3,
+        atol: float = 1e-3,
+        dt: float = 1.0,
+        **kwargs,
+    ) -> None:
+        super().__init__(**kwargs)
+        if isinstance(units, bool) or not isinstance(units, int) or units < 1:
+            raise ValueError(f"units must be an int >= 1, got {units!r}")
+        self.options = OdeOptions(solver, unfolds, grad, rtol, atol, dt)
+        if solver == "semi_implicit" and self.semi_implicit_step is None:
+            raise ValueError(f"solver 'semi_implicit' is only defined for the LTC cell, not {type(self).__name__}")
+        self.units = units
+        self.state_size = units
+        self.output_size = units
+
+    def build(self, input_shape) -> None:
+        self.w_in = self.add_weight(shape=(input_shape[-1], self.units), initializer="glorot_uniform", name="w_in")
+        self.w_rec = self.add_weight(shape=(self.units, self.units), initializer="orthogonal", name="w_rec")
+        self.bias = self.add_weight(shape=(self.units,), initializer="zeros", name="bias")
+
+    @property
+    def dynamics_weights(self) -> list:
+        return [self.w_in, self.w_rec, self.bias]
+
+    @staticmethod
+    def synapse(x: tf.Tensor, inputs: tf.Tensor, w_in: tf.Tensor, w_rec: tf.Tensor, bias: tf.Tensor) -> tf.Tensor:
+        """The shared pre-activation W_in I + W_rec x + b."""
+        return tf.matmul(inputs, w_in) + tf.matmul(x, w_rec) + bias
+
+    def dynamics(self, x: tf.Tensor, inputs: tf.Tensor, params: Params) -> tf.Tensor:
+        raise NotImplementedError
+
+    def start_state(self, inputs: tf.Tensor, state: tf.Tensor) -> tf.Tensor:
+        """Where the integration over this env step starts: the carried state."""
+        return state
+
+    def call(self, inputs, states):
+        state = states[0] if isinstance(states, (list, tuple)) else states
+        params = [ops.convert_to_tensor(w) for w in self.dynamics_weights]
+        x = integrate(self.dynamics, self.start_state(inputs, state), inputs, params, self.options,
+                      self.semi_implicit_step)
+        return x, [x]
+
+    def get_initial_state(self, batch_size: int) -> list:
+        return [ops.zeros((batch_size, self.units), dtype=self.compute_dtype)]
+
+    def get_config(self) -> dict:
+        return {**super().get_config(), "units": self.units, **dataclasses.asdict(self.options)}

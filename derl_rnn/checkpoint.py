@@ -1,0 +1,74 @@
+"""One-file checkpoints, written atomically: a kill during a save leaves the previous one intact.
+
+A checkpoint holds the policy's weights, the optimizer's state, the observation and
+reward normalisation statistics, the step counters and every RNG's state, so a
+resumed run continues where it stopped and an evaluation runs the trained policy.
+"""
+from __future__ import annotations
+
+import json
+import os
+from types import SimpleNamespace
+
+import numpy as np
+
+CHECKPOINT = "checkpoint.npz"
+CONFIG = "config.json"
+
+
+def save(run_dir: str, policy, optimizer, info: dict, arrays: dict[str, dict]) -> None:
+    """``info`` is JSON (counters, numpy RNG state); ``arrays`` maps a group name to arrays."""
+    data = {f"policy/{v.path}": v.numpy() for v in policy.weights}
+    data.update({f"optimizer/{i}": v.numpy() for i, v in enumerate(optimizer.variables)})
+    data.update({f"{group}/{k}": np.asarray(v) for group, d in arrays.items() for k, v in d.items()})
+    data["info"] = np.array(json.dumps(info))
+    tmp = os.path.join(run_dir, CHECKPOINT + ".tmp")
+    with open(tmp, "wb") as f:
+        np.savez(f, **data)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, os.path.join(run_dir, CHECKPOINT))
+
+
+def load(run_dir: str, policy, optimizer=None) -> tuple[dict, dict[str, dict]]:
+    """Restore weights (and optimizer state) in place; return (info, arrays by group)."""
+    with np.load(os.path.join(run_dir, CHECKPOINT)) as f:
+        data = {k: f[k] for k in f.files}
+    for v in policy.weights:
+        v.assign(data[f"policy/{v.path}"])
+    if optimizer is not None:
+        for i, v in enumerate(optimizer.variables):
+            v.assign(data[f"optimizer/{i}"])
+    groups: dict[str, dict] = {}
+    for key, value in data.items():
+        if "/" in key and not key.startswith(("policy/", "optimizer/")):
+            group, name = key.split("/", 1)
+            groups.setdefault(group, {})[name] = value
+    return json.loads(str(data["info"])), groups
+
+
+def is_run(run_dir: str) -> bool:
+    return all(os.path.isfile(os.path.join(run_dir, f)) for f in (CONFIG, CHECKPOINT))
+
+
+def read_config(run_dir: str) -> SimpleNamespace:
+    with open(os.path.join(run_dir, CONFIG)) as f:
+        return SimpleNamespace(**json.load(f))
+
+
+def load_policy(run_dir: str):
+    """A saved policy with its normalisation, for evaluation without the trainer:
+    returns (policy, obs_normalizer, config)."""
+    from derl_rnn.envs import ObsNormalizer, make_env
+    from derl_rnn.policy import build_policy
+
+    if not is_run(run_dir):
+        raise ValueError(f"{run_dir!r} is not a run folder (it needs {CONFIG} and {CHECKPOINT})")
+    cfg = read_config(run_dir)
+    env = make_env(cfg.env)
+    policy = build_policy(cfg, env.observation_space, env.action_space)
+    env.close()
+    _, groups = load(run_dir, policy)
+    obs_norm = ObsNormalizer((policy.obs_dim,), enabled=cfg.norm_obs)
+    obs_norm.load(groups["obs_norm"])
+    return policy, obs_norm, cfg

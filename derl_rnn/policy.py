@@ -1,0 +1,148 @@
+"""Actor-critic around any Keras RNN cell (or an MLP), with one flat inner-state vector.
+
+The policy's inner state is the actor's state concatenated with the critic's,
+flattened to shape (batch, state_size): that vector is what the runner stores as
+an extra observation at every step and what a training sequence starts from.
+"""
+from __future__ import annotations
+
+import gymnasium as gym
+import keras
+import numpy as np
+import tensorflow as tf
+import tensorflow_probability as tfp
+
+from derl_rnn.cells import CELL_KINDS, make_cell
+
+tfd = tfp.distributions
+POLICY_KINDS = ("mlp", *CELL_KINDS)
+
+
+class Encoder(keras.layers.Layer):
+    """Observation (and inner state) -> features: an MLP, or one step / an unroll of a cell."""
+
+    def __init__(self, kind: str, units: int, cell_options: dict | None = None, **kwargs):
+        super().__init__(**kwargs)
+        self.kind = kind
+        if kind == "mlp":
+            self.hidden = [keras.layers.Dense(units, activation="tanh") for _ in range(2)]
+            self.sizes: list[int] = []
+        else:
+            self.cell = make_cell(kind, units, **(cell_options or {}))
+            size = self.cell.state_size
+            self.sizes = [size] if isinstance(size, int) else list(size)
+            self.rnn = keras.layers.RNN(self.cell, return_sequences=True)
+
+    @property
+    def state_size(self) -> int:
+        return sum(self.sizes)
+
+    def _split(self, state: tf.Tensor) -> list[tf.Tensor]:
+        return tf.split(state, self.sizes, axis=-1) if len(self.sizes) > 1 else [state]
+
+    def mlp(self, x: tf.Tensor) -> tf.Tensor:
+        for layer in self.hidden:
+            x = layer(x)
+        return x
+
+    def step(self, obs: tf.Tensor, state: tf.Tensor) -> tuple[tf.Tensor, tf.Tensor]:
+        """(B, D), (B, S) -> features (B, H), next state (B, S)."""
+        if self.kind == "mlp":
+            return self.mlp(obs), state
+        out, new = self.cell(obs, self._split(state))
+        new = new if isinstance(new, (list, tuple)) else [new]
+        return out, tf.concat(list(new), axis=-1)
+
+    def unroll(self, obs: tf.Tensor, state: tf.Tensor) -> tf.Tensor:
+        """(B, L, D) from initial state (B, S) -> features (B, L, H)."""
+        if self.kind == "mlp":
+            return self.mlp(obs)
+        if obs.shape[1] == 1:  # the report's L = 1: one cell step, no loop
+            return self.step(obs[:, 0], state)[0][:, None]
+        return self.rnn(obs, initial_state=self._split(state))
+
+
+class ActorCritic(keras.Model):
+    """pi(a | o, h) and V(o, h); the critic may be another kind of network, or none."""
+
+    def __init__(self, obs_dim: int, action_space: gym.Space, actor: str, critic: str,
+                 units: int, cell_options: dict | None = None, **kwargs):
+        super().__init__(**kwargs)
+        if isinstance(action_space, gym.spaces.Discrete):
+            self.discrete, out_dim = True, int(action_space.n)
+        elif isinstance(action_space, gym.spaces.Box) and len(action_space.shape) == 1:
+            self.discrete, out_dim = False, int(action_space.shape[0])
+        else:
+            raise ValueError(f"action space {action_space} is not supported; "
+                             "use a Discrete or a 1-d Box action space")
+        self.obs_dim = obs_dim
+        self.actor = Encoder(actor, units, cell_options, name="actor")
+        self.pi_head = keras.layers.Dense(out_dim, kernel_initializer=keras.initializers.Orthogonal(0.01))
+        self.has_critic = critic != "none"
+        self.critic = Encoder(critic, units, cell_options, name="critic") if self.has_critic else None
+        self.v_head = keras.layers.Dense(1) if self.has_critic else None
+        if not self.discrete:
+            self.log_std = self.add_weight(shape=(out_dim,), initializer="zeros", name="log_std")
+        self.state_size = self.actor.state_size + (self.critic.state_size if self.has_critic else 0)
+        self._split_at = [self.actor.state_size, self.state_size - self.actor.state_size]
+        # build every weight now, so optimizers and checkpoints see them all
+        self.step(tf.zeros((1, obs_dim)), tf.zeros((1, self.state_size)))
+
+    def initial_state(self, batch: int) -> np.ndarray:
+        return np.zeros((batch, self.state_size), np.float32)
+
+    def dist(self, params: tf.Tensor) -> tfd.Distribution:
+        if self.discrete:
+            return tfd.Categorical(logits=params)
+        return tfd.Independent(tfd.Normal(params, tf.exp(self.log_std)), reinterpreted_batch_ndims=1)
+
+    def step(self, obs: tf.Tensor, state: tf.Tensor):
+        """One env step for a batch: -> (distribution params, value, next state)."""
+        sa, sc = tf.split(state, self._split_at, axis=-1)
+        feat, sa = self.actor.step(obs, sa)
+        if not self.has_critic:
+            return self.pi_head(feat), tf.zeros(tf.shape(obs)[:1]), sa
+        vfeat, sc = self.critic.step(obs, sc)
+        return self.pi_head(feat), self.v_head(vfeat)[:, 0], tf.concat([sa, sc], -1)
+
+    def sequences(self, obs: tf.Tensor, state: tf.Tensor):
+        """Training pass over sequences (B, L, D) from their stored first states -> (params, values)."""
+        sa, sc = tf.split(state, self._split_at, axis=-1)
+        params = self.pi_head(self.actor.unroll(obs, sa))
+        if not self.has_critic:
+            return params, tf.zeros(tf.shape(obs)[:2])
+        return params, self.v_head(self.critic.unroll(obs, sc))[..., 0]
+
+    def make_act(self, generator: tf.random.Generator, deterministic: bool = False):
+        """One compiled call per vector step: (obs, state) -> action, log-prob, value, next state."""
+        spec = [tf.TensorSpec((None, self.obs_dim), tf.float32),
+                tf.TensorSpec((None, self.state_size), tf.float32)]
+
+        @tf.function(input_signature=spec)
+        def act(obs, state):
+            params, value, next_state = self.step(obs, state)
+            d = self.dist(params)
+            if deterministic:
+                action = tf.argmax(params, -1, output_type=tf.int32) if self.discrete else params
+            else:
+                action = d.sample(seed=tf.cast(generator.make_seeds(1)[:, 0], tf.int32))
+            return action, d.log_prob(action), value, next_state
+
+        return act
+
+    def make_value(self):
+        spec = [tf.TensorSpec((None, self.obs_dim), tf.float32),
+                tf.TensorSpec((None, self.state_size), tf.float32)]
+        return tf.function(lambda obs, state: self.step(obs, state)[1], input_signature=spec)
+
+
+
+def build_policy(cfg, observation_space: gym.Space, action_space: gym.Space) -> ActorCritic:
+    """The policy a config describes (``cfg.policy``, ``cfg.critic``, ``cfg.units``, cell options)."""
+    if not (isinstance(observation_space, gym.spaces.Box) and len(observation_space.shape) == 1):
+        raise ValueError(f"observation space {observation_space} is not supported; "
+                         "use an env with a 1-d Box observation space")
+    critic = cfg.policy if cfg.critic == "same" else cfg.critic
+    options = {"solver": cfg.solver, "unfolds": cfg.unfolds, "grad": cfg.grad,
+               "rtol": cfg.rtol, "atol": cfg.atol, "dt": cfg.cell_dt}
+    return ActorCritic(observation_space.shape[0], action_space, cfg.policy, critic, cfg.units, options)

@@ -1,0 +1,66 @@
+"""Steps a vector env with the policy, recording each step's inner state as an extra observation."""
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import tensorflow as tf
+
+from derl_rnn.envs import ObsNormalizer, RewardScaler
+from derl_rnn.policy import ActorCritic
+
+
+class Runner:
+    """Collects (T, N) rollouts. The state going into an episode's first step is always zeros."""
+
+    def __init__(self, envs: gym.vector.VectorEnv, policy: ActorCritic, obs_norm: ObsNormalizer,
+                 reward_scaler: RewardScaler, generator: tf.random.Generator):
+        self.envs, self.policy = envs, policy
+        self.obs_norm, self.reward_scaler = obs_norm, reward_scaler
+        self.act = policy.make_act(generator)
+        self.value = policy.make_value()
+        self.n = envs.num_envs
+        space = envs.single_action_space
+        self.low, self.high = ((space.low, space.high) if isinstance(space, gym.spaces.Box)
+                               else (None, None))
+        self.episodes: list[tuple[float, int]] = []  # (env's own return, length) of ended episodes
+
+    def reset(self, seed: int | None = None) -> None:
+        obs, _ = self.envs.reset(seed=seed)
+        self.obs = self.obs_norm(obs, update=True)
+        self.state = self.policy.initial_state(self.n)
+
+    def collect(self, steps: int, one_episode_each: bool = False) -> dict[str, np.ndarray]:
+        """``steps`` vector steps; with ``one_episode_each`` envs whose first episode ended stop
+        counting (their later steps are ``valid = False``) and the loop ends once all have."""
+        keys = ("obs", "state", "action", "logp", "value", "reward",
+                "terminated", "truncated", "final_value", "valid")
+        buf: dict[str, list] = {k: [] for k in keys}
+        live = np.ones(self.n, bool)
+        for _ in range(steps):
+            action, logp, value, next_state = self.act(self.obs, self.state)
+            action, next_state = action.numpy(), next_state.numpy()
+            env_action = action if self.low is None else np.clip(action, self.low, self.high)
+            obs, reward, term, trunc, info = self.envs.step(env_action)
+            done = term | trunc
+            final_value = np.zeros(self.n, np.float32)
+            if done.any():
+                final = info["final_info"]
+                ended = final["_episode"]
+                self.episodes += [(float(r), int(l)) for r, l in
+                                  zip(final["episode"]["r"][ended & live], final["episode"]["l"][ended & live])]
+                if trunc.any() and self.policy.has_critic:
+                    final_obs = np.stack([o if t else np.zeros_like(obs[0])
+                                          for o, t in zip(info["final_obs"], trunc)])
+                    final_value = self.value(self.obs_norm(final_obs), next_state).numpy()
+                next_state[done] = 0.0
+            for k, v in zip(keys, (self.obs, self.state, action, logp.numpy(), value.numpy(),
+                                   self.reward_scaler(reward, done), term, trunc, final_value, live)):
+                buf[k].append(v)
+            live = live & ~done if one_episode_each else live
+            self.obs, self.state = self.obs_norm(obs, update=True), next_state
+            if not live.any():
+                break
+        out = {k: np.stack(v) for k, v in buf.items()}
+        out["last_value"] = self.value(self.obs, self.state).numpy() if self.policy.has_critic \
+            else np.zeros(self.n, np.float32)
+        return out

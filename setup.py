@@ -1,0 +1,21 @@
+from setuptools import find_packages, setup
+
+setup(
+    name="derl_rnn",
+    version="0.1.0",
+    description="Minimal DERL-style RL framework for recurrent and continuous-time policies (TF2, Keras 3)",
+    packages=find_packages(include=["derl_rnn", "derl_rnn.*"]),
+    python_requires=">=3.10",
+    install_requires=[
+        "tensorflow>=2.16,<3",
+        "tensorflow-probability>=0.24",
+        "tf-keras>=2.16",
+        "keras>=3.3,<4",
+        "gymnasium[mujoco]>=1.1,<2",
+        "mujoco>=3.1",
+        "numpy>=1.26",
+        "matplotlib>=3.7",
+        "tensorboard>=2.16",
+    ],
+    extras_require={"test": ["pytest>=7"]},
+)
