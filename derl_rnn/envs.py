@@ -43,7 +43,7 @@ def make_env(env_id: str, mask_obs: Sequence[int] = (), reward: str = "env",
              control_penalty: float = 0.2, render_mode: str | None = None) -> gym.Env:
     """One wrapped env. Raises ValueError with a one-line message for bad ids or options."""
     try:
-        env = gym.make(env_id, render_mode=render_mode)
+        env = gym.make(env_id, **({"render_mode": render_mode} if render_mode else {}))
     except (gym.error.Error, ModuleNotFoundError, ImportError) as e:
         raise ValueError(f"unknown env {env_id!r} ({e}); give a gymnasium id such as "
                          "InvertedPendulum-v5 or 'module:EnvName-v0'") from None

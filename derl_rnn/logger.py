@@ -59,7 +59,7 @@ class Logger:
             return
         self.last_print = now
         rate = row["steps_per_s"]
-        eta = (self.total - step) / rate if rate > 0 else float("nan")
+        eta = max(self.total - step, 0) / rate if rate > 0 else float("nan")
         line = (f"[{self.title}] {step:,}/{self.total:,} steps ({100 * step / self.total:.0f}%) | "
                 f"return {row['episode_return']:.1f} | length {row['episode_length']:.0f} | "
                 f"{rate:,.0f} steps/s | ETA {time.strftime('%H:%M:%S', time.gmtime(eta)) if eta == eta else '?'}")

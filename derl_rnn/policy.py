@@ -113,12 +113,12 @@ class ActorCritic(keras.Model):
             return params, tf.zeros(tf.shape(obs)[:2])
         return params, self.v_head(self.critic.unroll(obs, sc))[..., 0]
 
-    def make_act(self, generator: tf.random.Generator, deterministic: bool = False):
+    def make_act(self, generator: tf.random.Generator, deterministic: bool = False, jit: bool = True):
         """One compiled call per vector step: (obs, state) -> action, log-prob, value, next state."""
         spec = [tf.TensorSpec((None, self.obs_dim), tf.float32),
                 tf.TensorSpec((None, self.state_size), tf.float32)]
 
-        @tf.function(input_signature=spec)
+        @tf.function(input_signature=spec, jit_compile=jit)
         def act(obs, state):
             params, value, next_state = self.step(obs, state)
             d = self.dist(params)

@@ -13,14 +13,14 @@ import time
 from types import SimpleNamespace
 
 COMMON = dict(
-    policy="mlp", critic="same", units=0, env="InvertedPendulum-v5", num_envs=8, total_steps=150_000,
+    policy="mlp", critic="same", units=0, env="InvertedPendulum-v5", num_envs=16, total_steps=150_000,
     seed=0, logdir="runs", run_name="", resume="", asynchronous=False, save_every=1,
     norm_obs=True, norm_reward=False, mask_obs="", reward="env", control_penalty=0.2,
-    solver="rk4", unfolds=6, grad="bptt", rtol=1e-3, atol=1e-3, cell_dt=1.0,
+    solver="rk4", unfolds=6, grad="bptt", rtol=1e-3, atol=1e-3, cell_dt=1.0, jit=True,
 )
 DEFAULTS = {
-    # CleanRL/DERL continuous-control PPO settings (2048 steps per rollout, 10 x 32 minibatches)
-    "ppo": dict(COMMON, steps_per_env=256, seq_len=1, lr=3e-4, adam_eps=1e-5, anneal_lr=True, gamma=0.99,
+    # CleanRL/DERL continuous-control PPO: 2048 steps per rollout (16 envs x 128), 10 epochs x 32 minibatches
+    "ppo": dict(COMMON, steps_per_env=128, seq_len=1, lr=3e-4, adam_eps=1e-5, anneal_lr=True, gamma=0.99,
                 gae_lambda=0.95, epochs=10, minibatches=32, clip=0.2, clip_vloss=True, vf_coef=0.5,
                 ent_coef=0.0, max_grad_norm=0.5),
     # the blog: Acrobot, GRU 16, sequences of 10, one episode per update, RMSProp 0.01 x0.9/1000
@@ -41,6 +41,7 @@ HELP = {
     "control_penalty": "q of the report's reward 1 - q*u^2", "steps_per_env": "rollout length per env "
     "(reinforce: the cap on one episode)", "seq_len": "L: 1 = inner states as observations, >1 = BPTT "
     "over chunks", "cell_dt": "env-step length the ODE cells integrate over",
+    "jit": "XLA-compile the act step (and the PPO minibatch step when L = 1)",
 }
 POSITIVE = ("num_envs", "total_steps", "save_every", "steps_per_env", "seq_len", "unfolds", "epochs",
             "minibatches", "lr", "rtol", "atol", "cell_dt", "clip", "clip_norm", "max_grad_norm",

@@ -13,10 +13,10 @@ class Runner:
     """Collects (T, N) rollouts. The state going into an episode's first step is always zeros."""
 
     def __init__(self, envs: gym.vector.VectorEnv, policy: ActorCritic, obs_norm: ObsNormalizer,
-                 reward_scaler: RewardScaler, generator: tf.random.Generator):
+                 reward_scaler: RewardScaler, generator: tf.random.Generator, jit: bool = True):
         self.envs, self.policy = envs, policy
         self.obs_norm, self.reward_scaler = obs_norm, reward_scaler
-        self.act = policy.make_act(generator)
+        self.act = policy.make_act(generator, jit=jit)
         self.value = policy.make_value()
         self.n = envs.num_envs
         space = envs.single_action_space

@@ -33,7 +33,8 @@ class Trainer:
         self.reward_scaler = RewardScaler(cfg.num_envs, cfg.gamma, enabled=cfg.norm_reward)
         self.generator = tf.random.Generator.from_seed(cfg.seed)
         self.rng = np.random.default_rng(cfg.seed)
-        self.runner = Runner(self.envs, self.policy, self.obs_norm, self.reward_scaler, self.generator)
+        self.runner = Runner(self.envs, self.policy, self.obs_norm, self.reward_scaler, self.generator,
+                             jit=cfg.jit)
         self.step = self.update = 0
         self.recent = collections.deque(maxlen=20)  # last 20 episodes: (return, length)
 
@@ -65,7 +66,8 @@ class Trainer:
             while self.step < cfg.total_steps:
                 if self.alg.collects_episodes and self.update > 0:
                     self.runner.reset()
-                rollout = self.runner.collect(cfg.steps_per_env, self.alg.collects_episodes)
+                left = -(-(cfg.total_steps - self.step) // cfg.num_envs)  # end at the requested count
+                rollout = self.runner.collect(min(cfg.steps_per_env, left), self.alg.collects_episodes)
                 metrics = self.alg.update(self.alg.prepare(rollout), self.step / cfg.total_steps, self.rng)
                 self.step += int(rollout["valid"].sum())
                 self.update += 1

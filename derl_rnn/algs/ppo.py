@@ -81,6 +81,17 @@ class PPO:
         c, policy, opt = self.cfg, self.policy, self.optimizer
         variables = policy.trainable_variables
 
+        # XLA pays off on the small per-minibatch graph, but recompiles for every new shape:
+        # only with L = 1 is the number of sequences fixed (steps per rollout).
+        @tf.function(jit_compile=c.jit and c.seq_len == 1)
+        def step(mb):
+            with tf.GradientTape() as tape:
+                loss, stats = ppo_loss(*policy_terms(policy, mb), mb, c.clip, c.vf_coef,
+                                       c.ent_coef, c.clip_vloss)
+            grads, norm = tf.clip_by_global_norm(tape.gradient(loss, variables), c.max_grad_norm)
+            opt.apply(grads, variables)
+            return tf.stack([stats[name] for name in METRICS[:-1]] + [norm])
+
         @tf.function(input_signature=[batch_signature(batch), tf.TensorSpec((None, None), tf.int32)])
         def train(batch, perms):
             n = tf.shape(perms)[1]
@@ -88,13 +99,7 @@ class PPO:
             for e in tf.range(c.epochs):
                 for k in tf.range(c.minibatches):
                     ids = perms[e, k * n // c.minibatches:(k + 1) * n // c.minibatches]
-                    mb = {key: tf.gather(v, ids) for key, v in batch.items()}
-                    with tf.GradientTape() as tape:
-                        loss, stats = ppo_loss(*policy_terms(policy, mb), mb, c.clip, c.vf_coef,
-                                               c.ent_coef, c.clip_vloss)
-                    grads, norm = tf.clip_by_global_norm(tape.gradient(loss, variables), c.max_grad_norm)
-                    opt.apply(grads, variables)
-                    total += tf.stack([stats[name] for name in METRICS[:-1]] + [norm])
+                    total += step({key: tf.gather(v, ids) for key, v in batch.items()})
             return total / float(c.epochs * c.minibatches)
 
         return train

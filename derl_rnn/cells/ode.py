@@ -235,7 +235,7 @@ class OdeCell(keras.layers.Layer):
 
     def call(self, inputs, states):
         state = states[0] if isinstance(states, (list, tuple)) else states
-        params = [ops.convert_to_tensor(w) for w in self.dynamics_weights]
+        params = [tf.convert_to_tensor(w) for w in self.dynamics_weights]  # tensors, not variables
         x = integrate(self.dynamics, self.start_state(inputs, state), inputs, params, self.options,
                       self.semi_implicit_step)
         return x, [x]

@@ -1,0 +1,258 @@
+"""Continuous-time cells: forward against numpy, gradients, adjoint, saving, graphs.
+
+Small sizes and float64 where accuracy is the point; the whole file runs in well
+under a minute on two cores.
+"""
+import dataclasses
+
+import keras
+import numpy as np
+import pytest
+import tensorflow as tf
+
+from derl_rnn.cells import CELL_KINDS, make_cell
+
+ODE_KINDS = ("ltc", "ctrnn", "node", "rnnode")
+N_IN, UNITS, BATCH, SEQ = 3, 4, 2, 3
+TIGHT = dict(rtol=1e-10, atol=1e-10)
+
+
+def solvers_of(kind):
+    return ("euler", "rk4", "dopri") + (("semi_implicit",) if kind == "ltc" else ())
+
+
+# ---- an independent numpy model of each cell ------------------------------------------------
+
+def softplus(v):
+    return np.log1p(np.exp(v))
+
+
+def np_flow(kind, w, x, inputs):
+    pre = inputs @ w["w_in"] + x @ w["w_rec"] + w["bias"]
+    if kind in ("node", "rnnode"):
+        return np.tanh(pre)
+    if kind == "ctrnn":
+        return -x / softplus(w["tau_raw"]) + np.tanh(pre)
+    f = np.tanh(pre)
+    return -x / softplus(w["tau_raw"]) + f * (w["reversal"] - x)
+
+
+def np_step(kind, w, x, inputs, solver, unfolds, dt=1.0):
+    """One env step in numpy: the same scheme, or fine rk4 as the exact solution."""
+    if solver == "dopri":
+        solver, unfolds = "rk4", 2000
+    h = dt / unfolds
+    f = lambda v: np_flow(kind, w, v, inputs)
+    for _ in range(unfolds):
+        if solver == "euler":
+            x = x + h * f(x)
+        elif solver == "rk4":
+            k1 = f(x)
+            k2 = f(x + h / 2 * k1)
+            k3 = f(x + h / 2 * k2)
+            k4 = f(x + h * k3)
+            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        else:
+            g = np.tanh(inputs @ w["w_in"] + x @ w["w_rec"] + w["bias"])
+            x = (x + h * g * w["reversal"]) / (1 + h * (1 / softplus(w["tau_raw"]) + g))
+    return x
+
+
+def weights_of(cell):
+    return {v.name: v.numpy() for v in cell.weights}
+
+
+def build_cell(kind, dtype="float64", seed=0, **options):
+    keras.utils.set_random_seed(seed)
+    cell = make_cell(kind, UNITS, **options)
+    cell = type(cell).from_config({**cell.get_config(), "dtype": dtype})
+    cell.build((None, N_IN))
+    return cell
+
+
+def data(seed=1, dtype=np.float64, state_scale=1.0):
+    """A (batch, seq, n_in) input and a (batch, units) initial state, N(0, 1) and N(0, state_scale)."""
+    rng = np.random.default_rng(seed)
+    seq, x0 = rng.normal(size=(BATCH, SEQ, N_IN)), state_scale * rng.normal(size=(BATCH, UNITS))
+    return seq.astype(dtype), x0.astype(dtype)
+
+
+# ---- forward -----------------------------------------------------------------------------
+
+@pytest.mark.parametrize("kind,solver", [(k, s) for k in ODE_KINDS for s in solvers_of(k)])
+def test_forward_matches_numpy(kind, solver):
+    """A 3-step sequence through keras.layers.RNN equals the numpy scheme step by step."""
+    options = TIGHT if solver == "dopri" else {}
+    cell = build_cell(kind, solver=solver, **options)
+    seq, x0 = data()
+    out = keras.layers.RNN(cell, return_sequences=True, dtype=cell.dtype_policy)(seq, initial_state=[x0]).numpy()
+    w, x = weights_of(cell), x0
+    for t in range(SEQ):
+        if kind == "node":
+            x = seq[:, t] @ w["w_proj"] + w["b_proj"]
+        x = np_step(kind, w, x, seq[:, t], solver, 6)
+        # TFP's dopri interpolates its dense output at dt, which costs accuracy beyond rtol/atol
+        np.testing.assert_allclose(out[:, t], x, rtol=1e-6 if solver == "dopri" else 1e-12, atol=1e-7)
+
+
+def test_rk4_is_fourth_order():
+    """Halving the rk4 step cuts the error about 16 times (once h is small: 1/8 .. 1/32)."""
+    cell = build_cell("ltc")
+    seq, x0 = data(state_scale=0.0)
+    w, inputs = weights_of(cell), seq[:, 0]
+    exact = np_step("ltc", w, x0, inputs, "rk4", 4096)
+    errors = []
+    for unfolds in (8, 16, 32):
+        cell.options = dataclasses.replace(cell.options, unfolds=unfolds)
+        errors.append(np.abs(cell(inputs, [x0])[0].numpy() - exact).max())
+    ratios = np.array(errors[:-1]) / np.array(errors[1:])
+    assert np.all((ratios > 13) & (ratios < 20)), (errors, ratios)
+
+
+# ---- gradients ---------------------------------------------------------------------------
+
+def loss_and_grads(cell, seq, x0):
+    """A scalar loss of a 3-step sequence and its gradient wrt inputs, x0 and weights."""
+    seq, x0 = tf.constant(seq), tf.constant(x0)
+    rnn = keras.layers.RNN(cell, return_sequences=True, dtype=cell.dtype_policy)
+    probe = tf.constant(np.linspace(-1, 1, SEQ * UNITS).reshape(SEQ, UNITS), seq.dtype)
+    with tf.GradientTape() as tape:
+        tape.watch([seq, x0])
+        loss = tf.reduce_sum(rnn(seq, initial_state=[x0]) * probe)
+    # zero, not None, for the state a Neural ODE ignores
+    grads = tape.gradient(loss, [seq, x0] + cell.trainable_variables,
+                          unconnected_gradients=tf.UnconnectedGradients.ZERO)
+    return loss, grads
+
+
+def with_options(cell, **changes):
+    cell.options = dataclasses.replace(cell.options, **changes)
+    return cell
+
+
+def gradient_fn(solver):
+    """Eager for the fixed steppers; dopri in a graph (TFP's loop is slow eagerly)."""
+    return tf.function(loss_and_grads) if solver == "dopri" else loss_and_grads
+
+
+GRAD_CASES = [(k, "rk4", g) for k in ODE_KINDS for g in ("bptt", "adjoint")] + [
+    ("ltc", "euler", "bptt"), ("ltc", "semi_implicit", "bptt"), ("ltc", "dopri", "bptt"), ("ltc", "dopri", "adjoint")]
+
+
+@pytest.mark.parametrize("kind,solver,grad", GRAD_CASES)
+def test_gradients_match_finite_differences(kind, solver, grad):
+    """Directional derivative along a random direction in (inputs, x0, weights), float64.
+
+    bptt is the exact gradient of the discretised map, so it must match to FD
+    accuracy; the adjoint is the gradient of the exact flow, off by O(h^4) for rk4.
+    It starts from a small state, as episodes do (from zero).
+    """
+    options = dict(rtol=1e-8, atol=1e-8) if solver == "dopri" else {}
+    cell = build_cell(kind, solver=solver, grad=grad, **options)
+    seq, x0 = data(state_scale=1.0 if grad == "bptt" else 0.1)
+    grad_of = gradient_fn(solver)
+    _, grads = grad_of(cell, seq, x0)
+    rng = np.random.default_rng(2)
+    dirs = [rng.normal(size=g.shape) for g in grads]
+    analytic = sum(float(np.sum(g.numpy() * d)) for g, d in zip(grads, dirs))
+    eps, originals = 1e-6, [v.numpy() for v in cell.trainable_variables]
+
+    def shifted(sign):
+        for v, w, d in zip(cell.trainable_variables, originals, dirs[2:]):
+            v.assign(w + sign * eps * d)
+        return float(grad_of(cell, seq + sign * eps * dirs[0], x0 + sign * eps * dirs[1])[0])
+
+    numeric = (shifted(1) - shifted(-1)) / (2 * eps)
+    tol = 1e-6 if grad == "bptt" and solver != "dopri" else 1e-4
+    assert abs(analytic - numeric) <= tol * abs(numeric), (analytic, numeric)
+
+
+def relative_error(a, b):
+    num = np.sqrt(sum(np.sum((x.numpy() - y.numpy()) ** 2) for x, y in zip(a, b)))
+    return num / np.sqrt(sum(np.sum(y.numpy() ** 2) for y in b))
+
+
+@pytest.mark.parametrize("kind", ODE_KINDS)
+@pytest.mark.parametrize("solver", ["rk4", "dopri", "euler"])
+def test_adjoint_matches_bptt(kind, solver):
+    """Relative error of all gradients, adjoint vs bptt, from a zero state (an episode start).
+
+    rk4 (6 unfolds) and dopri (tol 1e-8) must agree to 1e-4; euler's continuous
+    adjoint is only first order, so it is measured (printed with -s) and bounded loosely.
+    From a random N(0, 1) state the LTC's rk4 figure rises to ~3e-4 at 6 unfolds
+    and ~1e-5 at 12.
+    """
+    options = dict(rtol=1e-8, atol=1e-8) if solver == "dopri" else {}
+    cell = build_cell(kind, solver=solver, **options)
+    seq, x0 = data(state_scale=0.0)
+    bptt = gradient_fn(solver)(cell, seq, x0)[1]
+    adjoint = gradient_fn(solver)(with_options(cell, grad="adjoint"), seq, x0)[1]  # a fresh trace
+    err = relative_error(adjoint, bptt)
+    print(f"adjoint vs bptt, {kind} {solver}: relative error {err:.2e}")
+    assert err <= (0.5 if solver == "euler" else 1e-4)
+
+
+# ---- graphs, saving, validation ------------------------------------------------------------
+
+GRAPH_CASES = [(k, "rk4", g) for k in ODE_KINDS for g in ("bptt", "adjoint")] + [
+    ("ltc", "semi_implicit", "bptt"), ("ltc", "euler", "adjoint"), ("ltc", "dopri", "adjoint"), ("ltc", "dopri", "bptt")]
+
+
+@pytest.mark.parametrize("kind,solver,grad", GRAPH_CASES)
+def test_rnn_in_tf_function_and_jit(kind, solver, grad):
+    """Gradient of keras.layers.RNN(cell) in tf.function (and XLA) equals eager, float32.
+
+    XLA cannot compile the backward pass of dopri+bptt: TFP's adaptive loop has no
+    maximum_iterations, so it is only checked without jit_compile.
+    """
+    cell = build_cell(kind, dtype="float32", solver=solver, grad=grad)
+    seq, x0 = data(dtype=np.float32)
+    eager = loss_and_grads(cell, seq, x0)[1]
+    jits = (False,) if (solver, grad) == ("dopri", "bptt") else (False, True)
+    for jit in jits:
+        graph = tf.function(loss_and_grads, jit_compile=jit)(cell, seq, x0)[1]
+        assert relative_error(graph, eager) < 1e-5, jit
+
+
+@pytest.mark.parametrize("kind", ODE_KINDS)
+def test_keras_file_round_trip(kind, tmp_path):
+    """A model with RNN(cell) saved to .keras loads with its options and gives identical outputs."""
+    keras.utils.set_random_seed(0)
+    cell = make_cell(kind, UNITS, solver="euler", unfolds=3, rtol=1e-4)
+    model = keras.Sequential([keras.Input((SEQ, N_IN)), keras.layers.RNN(cell, return_sequences=True),
+                              keras.layers.Dense(2)])
+    seq = data(dtype=np.float32)[0]
+    model.save(tmp_path / "m.keras")
+    loaded = keras.saving.load_model(tmp_path / "m.keras")
+    assert loaded.layers[0].cell.get_config() == cell.get_config()
+    np.testing.assert_array_equal(loaded(seq).numpy(), model(seq).numpy())
+
+
+@pytest.mark.parametrize("kind", CELL_KINDS)
+def test_every_kind_builds_and_steps(kind):
+    cell = make_cell(kind, UNITS)
+    out = keras.layers.RNN(cell)(data(dtype=np.float32)[0])
+    assert out.shape == (BATCH, UNITS)
+
+
+@pytest.mark.parametrize("kind,options,message", [
+    ("ltc", dict(solver="midpoint"), "midpoint"),
+    ("gru", dict(solver="midpoint"), "midpoint"),
+    ("ltc", dict(unfolds=0), "unfolds"),
+    ("ltc", dict(unfolds=2.5), "unfolds"),
+    ("ctrnn", dict(grad="reverse"), "reverse"),
+    ("node", dict(rtol=0.0), "rtol"),
+    ("rnnode", dict(atol=-1e-3), "atol"),
+    ("ltc", dict(dt=0), "dt"),
+    ("ctrnn", dict(solver="semi_implicit"), "LTC"),
+    ("ltc", dict(solver="semi_implicit", grad="adjoint"), "adjoint"),
+    ("mlp", {}, "mlp"),
+])
+def test_bad_values_raise(kind, options, message):
+    with pytest.raises(ValueError, match=message):
+        make_cell(kind, UNITS, **options)
+
+
+def test_bad_units_raise():
+    with pytest.raises(ValueError, match="units"):
+        make_cell("ltc", 0)

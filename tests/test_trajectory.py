@@ -1,0 +1,103 @@
+"""Returns, advantages and sequence cutting against values worked out by hand."""
+import numpy as np
+
+from derl_rnn import trajectory
+from derl_rnn.algs import to_sequences
+
+
+def col(*xs):
+    """A one-env (T, 1) column."""
+    return np.array(xs, dtype=np.float32)[:, None]
+
+
+def test_gae_by_hand_with_termination_and_truncation():
+    # env 0: steps 0-1 end by termination at t=1; steps 2-3 run on past the rollout end
+    r, v = col(1, 2, 3, 4), col(0.5, 0.25, 1.0, 2.0)
+    term, trunc = col(0, 1, 0, 0), col(0, 0, 0, 0)
+    done = term
+    nxt = trajectory.next_values(v, np.array([10.0]), done > 0, trunc > 0, col(0, 0, 0, 0))
+    np.testing.assert_allclose(nxt[:, 0], [0.25, 0.0, 2.0, 10.0])
+    g, lam = 0.9, 0.5
+    adv, ret = trajectory.gae(r, v, nxt, term, done, g, lam)
+    d3 = 4 + g * 10 - 2.0
+    d2 = 3 + g * 2.0 - 1.0
+    d1 = 2 - 0.25
+    d0 = 1 + g * 0.25 - 0.5
+    expected = [d0 + g * lam * d1, d1, d2 + g * lam * d3, d3]
+    np.testing.assert_allclose(adv[:, 0], expected, rtol=1e-6)
+    np.testing.assert_allclose(ret[:, 0], np.array(expected) + v[:, 0], rtol=1e-6)
+
+
+def test_truncation_bootstraps_from_final_observation_value():
+    r, v = col(1, 1), col(0, 0)
+    term, trunc = col(0, 0), col(1, 0)  # time limit at t=0, V(final obs) = 5
+    done = trunc
+    nxt = trajectory.next_values(v, np.array([7.0]), done > 0, trunc > 0, col(5, 0))
+    np.testing.assert_allclose(nxt[:, 0], [5.0, 7.0])
+    adv, _ = trajectory.gae(r, v, nxt, term, done, 0.5, 1.0)
+    np.testing.assert_allclose(adv[:, 0], [1 + 0.5 * 5, 1 + 0.5 * 7])  # no leak across the cut
+    # terminated at the same place: nothing to bootstrap
+    nxt_t = trajectory.next_values(v, np.array([7.0]), done > 0, np.zeros_like(done) > 0, col(5, 0))
+    adv_t, _ = trajectory.gae(r, v, nxt_t, done, done, 0.5, 1.0)
+    np.testing.assert_allclose(adv_t[:, 0], [1.0, 1 + 0.5 * 7])
+
+
+def test_monte_carlo_returns_by_hand():
+    r = col(1, 2, 3, 4, 5)
+    term = col(0, 1, 0, 0, 1)
+    ret = trajectory.discounted_returns(r, np.zeros_like(r), term, term > 0, 0.5)
+    np.testing.assert_allclose(ret[:, 0], [1 + 0.5 * 2, 2, 3 + 0.5 * 4 + 0.25 * 5, 4 + 0.5 * 5, 5])
+    # a truncated episode bootstraps from next_vals when a critic provides one
+    trunc = col(0, 0, 0, 0, 1)
+    ret = trajectory.discounted_returns(r, col(0, 0, 0, 0, 8), col(0, 1, 0, 0, 0), (term + trunc) > 0, 0.5)
+    assert ret[4, 0] == 5 + 0.5 * 8
+
+
+def test_standardize_per_episode():
+    done = np.array([[0], [1], [0], [0], [1]], bool)
+    ids = trajectory.episode_ids(done)
+    np.testing.assert_array_equal(ids[:, 0], [0, 0, 1, 1, 1])
+    x = col(1, 3, 10, 20, 30)
+    z = trajectory.standardize_per_episode(x, ids, np.ones_like(done))
+    np.testing.assert_allclose(z[:, 0], [-1, 1, -1.2247449, 0, 1.2247449], rtol=1e-5)
+
+
+def test_sequences_cut_at_episode_boundaries_and_pad():
+    # two envs, T=7, L=3. env0: episode ends at t=1, next one at t=6 (last step);
+    # env1: one episode running over the whole rollout (longer than it)
+    T, N, L = 7, 2, 3
+    done = np.zeros((T, N), bool)
+    done[1, 0] = done[6, 0] = True
+    idx, mask = trajectory.sequences(done, np.ones((T, N), bool), L)
+    flat = lambda t, n: t * N + n
+    expected = [
+        [flat(0, 0), flat(1, 0), -1],           # episode shorter than L
+        [flat(2, 0), flat(3, 0), flat(4, 0)],
+        [flat(5, 0), flat(6, 0), -1],           # ends on the last step
+        [flat(0, 1), flat(1, 1), flat(2, 1)],
+        [flat(3, 1), flat(4, 1), flat(5, 1)],
+        [flat(6, 1), -1, -1],
+    ]
+    np.testing.assert_array_equal(np.where(mask, idx, -1), expected)
+    assert mask.sum() == T * N  # every real step exactly once, padding never counts
+    assert (idx[~mask] == 0).all()
+
+
+def test_sequences_drop_invalid_tail_steps():
+    done = np.array([[0], [1], [0], [0]], bool)
+    valid = np.array([[1], [1], [0], [0]], bool)
+    idx, mask = trajectory.sequences(done, valid, 4)
+    np.testing.assert_array_equal(np.where(mask, idx, -1), [[0, 1, -1, -1]])
+
+
+def test_to_sequences_takes_each_sequences_stored_first_state():
+    T, N = 4, 1
+    done = np.array([[0], [1], [0], [0]], bool)
+    state = np.arange(T * N * 2, dtype=np.float32).reshape(T, N, 2)
+    rollout = {"terminated": done, "truncated": np.zeros_like(done), "valid": np.ones_like(done),
+               "state": state}
+    obs = np.arange(T, dtype=np.float32).reshape(T, N, 1)
+    batch = to_sequences(rollout, {"obs": obs}, 3)
+    np.testing.assert_array_equal(batch["state0"], [state[0, 0], state[2, 0]])
+    np.testing.assert_array_equal(batch["obs"][..., 0], [[0, 1, 0], [2, 3, 0]])
+    np.testing.assert_array_equal(batch["mask"], [[1, 1, 0], [1, 1, 0]])

@@ -1,0 +1,41 @@
+"""Tiny envs with known dynamics, registered so that ``gym.make('tests.toy_envs:Countdown-v0')`` works."""
+import gymnasium as gym
+import numpy as np
+
+
+class Countdown(gym.Env):
+    """Terminates after ``length`` steps; obs = [steps left, 1]; reward 1 per step.
+    With ``max_episode_steps`` below ``length`` every episode is truncated instead."""
+
+    def __init__(self, length: int = 3, continuous: bool = False):
+        self.length = length
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (2,), np.float32)
+        self.action_space = (gym.spaces.Box(-1, 1, (1,), np.float32) if continuous
+                             else gym.spaces.Discrete(2))
+
+    def _obs(self):
+        return np.array([self.left, 1.0], np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.left = self.length
+        return self._obs(), {}
+
+    def step(self, action):
+        self.left -= 1
+        return self._obs(), 1.0, self.left == 0, False, {}
+
+
+gym.register("Countdown-v0", entry_point=Countdown)
+gym.register("CountdownTrunc-v0", entry_point=Countdown, kwargs={"length": 100}, max_episode_steps=4)
+gym.register("CountdownBox-v0", entry_point=Countdown, kwargs={"continuous": True})
+
+class _Multi(Countdown):
+    """An action space no policy serves."""
+
+    def __init__(self):
+        super().__init__()
+        self.action_space = gym.spaces.MultiDiscrete([2, 2])
+
+
+gym.register("CountdownMulti-v0", entry_point=_Multi)
