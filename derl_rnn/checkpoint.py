@@ -18,7 +18,8 @@ CONFIG = "config.json"
 
 def save(run_dir: str, policy, optimizer, info: dict, arrays: dict[str, dict]) -> None:
     """``info`` is JSON (counters, numpy RNG state); ``arrays`` maps a group name to arrays."""
-    data = {f"policy/{v.path}": v.numpy() for v in policy.weights}
+    # by position: Keras variable paths carry per-process counters (lstm_cell_2), build order does not
+    data = {f"policy/{i}": v.numpy() for i, v in enumerate(policy.weights)}
     data.update({f"optimizer/{i}": v.numpy() for i, v in enumerate(optimizer.variables)})
     data.update({f"{group}/{k}": np.asarray(v) for group, d in arrays.items() for k, v in d.items()})
     data["info"] = np.array(json.dumps(info))
@@ -34,8 +35,8 @@ def load(run_dir: str, policy, optimizer=None) -> tuple[dict, dict[str, dict]]:
     """Restore weights (and optimizer state) in place; return (info, arrays by group)."""
     with np.load(os.path.join(run_dir, CHECKPOINT)) as f:
         data = {k: f[k] for k in f.files}
-    for v in policy.weights:
-        v.assign(data[f"policy/{v.path}"])
+    for i, v in enumerate(policy.weights):
+        v.assign(data[f"policy/{i}"])
     if optimizer is not None:
         for i, v in enumerate(optimizer.variables):
             v.assign(data[f"optimizer/{i}"])

@@ -22,13 +22,14 @@ DEFAULTS = {
     # CleanRL/DERL continuous-control PPO: 2048 steps per rollout (16 envs x 128), 10 epochs x 32 minibatches
     "ppo": dict(COMMON, steps_per_env=128, seq_len=1, lr=3e-4, adam_eps=1e-5, anneal_lr=True, gamma=0.99,
                 gae_lambda=0.95, epochs=10, minibatches=32, clip=0.2, clip_vloss=True, vf_coef=0.5,
-                ent_coef=0.0, max_grad_norm=0.5),
+                ent_coef=0.0, max_grad_norm=0.5, norm_reward=True),
     # the blog: Acrobot, GRU 16, sequences of 10, one episode per update, RMSProp 0.01 x0.9/1000
     "reinforce": dict(COMMON, env="Acrobot-v1", policy="gru", critic="none", units=16, num_envs=1,
                       total_steps=500_000, norm_obs=False, steps_per_env=500, seq_len=10, lr=0.01,
                       lr_decay=0.9, lr_decay_every=1000, gamma=1.0, ent_coef=0.01, clip_norm=5.0,
                       save_every=10),
 }
+ALGS = tuple(DEFAULTS)
 UNITS = {"mlp": 64, "gru": 64, "lstm": 64}  # units=0 means: this table, else 16 (ODE cells)
 HELP = {
     "policy": "actor network: mlp or a cell kind", "critic": "same | none | a policy kind",
@@ -63,11 +64,10 @@ class Parser(argparse.ArgumentParser):
 
 
 def build_parser(alg: str, suppress: bool = False) -> Parser:
-    from derl_rnn.algs import ALGS
     p = Parser(prog="python -m derl_rnn.run", description=__doc__.split("\n")[0],
                formatter_class=argparse.ArgumentDefaultsHelpFormatter,
                argument_default=argparse.SUPPRESS if suppress else None)
-    p.add_argument("--alg", choices=ALGS, default=alg)
+    p.add_argument("--alg", choices=ALGS, **({} if suppress else {"default": alg}))
     for key, default in DEFAULTS[alg].items():
         kind = str2bool if isinstance(default, bool) else type(default)
         kw = {} if suppress else {"default": default}
@@ -80,7 +80,6 @@ def parse(argv: list[str]) -> tuple[SimpleNamespace, set[str]]:
     pre = Parser(add_help=False)
     pre.add_argument("--alg", default="ppo")
     alg = pre.parse_known_args(argv)[0].alg
-    from derl_rnn.algs import ALGS
     if alg not in ALGS:
         build_parser("ppo").error(f"--alg {alg!r} is unknown; choose from {', '.join(ALGS)}")
     cfg = build_parser(alg).parse_args(argv)

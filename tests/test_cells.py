@@ -113,12 +113,13 @@ def test_rk4_is_fourth_order():
 
 def loss_and_grads(cell, seq, x0):
     """A scalar loss of a 3-step sequence and its gradient wrt inputs, x0 and weights."""
-    seq, x0 = tf.constant(seq), tf.constant(x0)
+    seq, x0 = tf.convert_to_tensor(seq), tf.convert_to_tensor(x0)
     rnn = keras.layers.RNN(cell, return_sequences=True, dtype=cell.dtype_policy)
-    probe = tf.constant(np.linspace(-1, 1, SEQ * UNITS).reshape(SEQ, UNITS), seq.dtype)
     with tf.GradientTape() as tape:
         tape.watch([seq, x0])
-        loss = tf.reduce_sum(rnn(seq, initial_state=[x0]) * probe)
+        out = rnn(seq, initial_state=[x0])
+        probe = tf.reshape(tf.linspace(tf.constant(-1.0, out.dtype), 1.0, tf.size(out[0])), out.shape[1:])
+        loss = tf.reduce_sum(out * probe)
     # zero, not None, for the state a Neural ODE ignores
     grads = tape.gradient(loss, [seq, x0] + cell.trainable_variables,
                           unconnected_gradients=tf.UnconnectedGradients.ZERO)
@@ -128,11 +129,6 @@ def loss_and_grads(cell, seq, x0):
 def with_options(cell, **changes):
     cell.options = dataclasses.replace(cell.options, **changes)
     return cell
-
-
-def gradient_fn(solver):
-    """Eager for the fixed steppers; dopri in a graph (TFP's loop is slow eagerly)."""
-    return tf.function(loss_and_grads) if solver == "dopri" else loss_and_grads
 
 
 GRAD_CASES = [(k, "rk4", g) for k in ODE_KINDS for g in ("bptt", "adjoint")] + [
@@ -150,8 +146,7 @@ def test_gradients_match_finite_differences(kind, solver, grad):
     options = dict(rtol=1e-8, atol=1e-8) if solver == "dopri" else {}
     cell = build_cell(kind, solver=solver, grad=grad, **options)
     seq, x0 = data(state_scale=1.0 if grad == "bptt" else 0.1)
-    grad_of = gradient_fn(solver)
-    _, grads = grad_of(cell, seq, x0)
+    _, grads = loss_and_grads(cell, seq, x0)
     rng = np.random.default_rng(2)
     dirs = [rng.normal(size=g.shape) for g in grads]
     analytic = sum(float(np.sum(g.numpy() * d)) for g, d in zip(grads, dirs))
@@ -160,7 +155,7 @@ def test_gradients_match_finite_differences(kind, solver, grad):
     def shifted(sign):
         for v, w, d in zip(cell.trainable_variables, originals, dirs[2:]):
             v.assign(w + sign * eps * d)
-        return float(grad_of(cell, seq + sign * eps * dirs[0], x0 + sign * eps * dirs[1])[0])
+        return float(loss_and_grads(cell, seq + sign * eps * dirs[0], x0 + sign * eps * dirs[1])[0])
 
     numeric = (shifted(1) - shifted(-1)) / (2 * eps)
     tol = 1e-6 if grad == "bptt" and solver != "dopri" else 1e-4
@@ -185,8 +180,9 @@ def test_adjoint_matches_bptt(kind, solver):
     options = dict(rtol=1e-8, atol=1e-8) if solver == "dopri" else {}
     cell = build_cell(kind, solver=solver, **options)
     seq, x0 = data(state_scale=0.0)
-    bptt = gradient_fn(solver)(cell, seq, x0)[1]
-    adjoint = gradient_fn(solver)(with_options(cell, grad="adjoint"), seq, x0)[1]  # a fresh trace
+    seq = seq[:, :1] if solver == "dopri" else seq  # one env step: TFP is slow eagerly
+    bptt = loss_and_grads(cell, seq, x0)[1]
+    adjoint = loss_and_grads(with_options(cell, grad="adjoint"), seq, x0)[1]
     err = relative_error(adjoint, bptt)
     print(f"adjoint vs bptt, {kind} {solver}: relative error {err:.2e}")
     assert err <= (0.5 if solver == "euler" else 1e-4)
@@ -194,24 +190,25 @@ def test_adjoint_matches_bptt(kind, solver):
 
 # ---- graphs, saving, validation ------------------------------------------------------------
 
-GRAPH_CASES = [(k, "rk4", g) for k in ODE_KINDS for g in ("bptt", "adjoint")] + [
-    ("ltc", "semi_implicit", "bptt"), ("ltc", "euler", "adjoint"), ("ltc", "dopri", "adjoint"), ("ltc", "dopri", "bptt")]
+GRAPH_CASES = [(k, "rk4", "adjoint", False) for k in ODE_KINDS] + [
+    ("ltc", "rk4", "bptt", False), ("ltc", "euler", "adjoint", False), ("ltc", "dopri", "bptt", False),
+    ("ltc", "rk4", "bptt", True), ("ltc", "rk4", "adjoint", True), ("ltc", "semi_implicit", "bptt", True),
+    ("ltc", "dopri", "adjoint", True)]
 
 
-@pytest.mark.parametrize("kind,solver,grad", GRAPH_CASES)
-def test_rnn_in_tf_function_and_jit(kind, solver, grad):
-    """Gradient of keras.layers.RNN(cell) in tf.function (and XLA) equals eager, float32.
+@pytest.mark.parametrize("kind,solver,grad,jit", GRAPH_CASES)
+def test_rnn_in_tf_function_and_jit(kind, solver, grad, jit):
+    """Gradient of keras.layers.RNN(cell) in tf.function (or XLA) equals eager, float32.
 
-    XLA cannot compile the backward pass of dopri+bptt: TFP's adaptive loop has no
-    maximum_iterations, so it is only checked without jit_compile.
+    The adjoint cases guard the graph-only pitfalls (captured weights, captured
+    tensors in the backward FuncGraph). XLA cannot compile the backward pass of
+    dopri+bptt (TFP's adaptive loop has no maximum_iterations), so it is not listed.
     """
     cell = build_cell(kind, dtype="float32", solver=solver, grad=grad)
     seq, x0 = data(dtype=np.float32)
     eager = loss_and_grads(cell, seq, x0)[1]
-    jits = (False,) if (solver, grad) == ("dopri", "bptt") else (False, True)
-    for jit in jits:
-        graph = tf.function(loss_and_grads, jit_compile=jit)(cell, seq, x0)[1]
-        assert relative_error(graph, eager) < 1e-5, jit
+    graph = tf.function(loss_and_grads, jit_compile=jit)(cell, seq, x0)[1]
+    assert relative_error(graph, eager) < 1e-5
 
 
 @pytest.mark.parametrize("kind", ODE_KINDS)

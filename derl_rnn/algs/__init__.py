@@ -6,8 +6,6 @@ import tensorflow as tf
 
 from derl_rnn import trajectory
 
-ALGS = ("ppo", "reinforce")
-
 
 def masked_mean(x: tf.Tensor, mask: tf.Tensor) -> tf.Tensor:
     """Mean over real (unpadded) steps only."""

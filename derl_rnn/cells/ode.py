@@ -111,13 +111,16 @@ def _adjoint_solve(
         x1 = _run(stepper, lambda s: [f(s[0], inputs, params)], [x0], h, steps)[0]
 
         def grad_fn(dx1):
-            wrt = [inputs, *params]
+            # Fresh copies: in a graph the backward pass lives in its own FuncGraph,
+            # where the forward tensors are captures; a tape watching the
+            # originals would see no path from them and return zeros.
+            wrt = [tf.identity(w) for w in (inputs, *params)]
 
             def augmented(s):
                 x, a = s[0], s[1]
                 with tf.GradientTape() as tape:
                     tape.watch([x, *wrt])
-                    dx = f(x, inputs, params)
+                    dx = f(x, wrt[0], wrt[1:])
                 vjps = tape.gradient(dx, [x, *wrt], output_gradients=a,
                                      unconnected_gradients=tf.UnconnectedGradients.ZERO)
                 return [dx] + [-g for g in vjps]

@@ -1,0 +1,75 @@
+"""The command line: defaults, boolean flags, one-line errors with exit status 2 and nothing on disk."""
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+import tests.toy_envs  # noqa: F401
+from derl_rnn.run import DEFAULTS, main, parse
+
+
+def test_boolean_flags_parse_false_as_false():
+    cfg, given = parse(["--norm-obs", "false", "--anneal-lr", "0"])
+    assert cfg.norm_obs is False and cfg.anneal_lr is False
+    assert given == {"norm_obs", "anneal_lr"}
+    assert parse(["--norm-obs", "True"])[0].norm_obs is True
+
+
+def test_each_algorithm_has_its_own_defaults():
+    assert parse([])[0].env == "InvertedPendulum-v5"
+    cfg = parse(["--alg", "reinforce"])[0]
+    assert (cfg.env, cfg.seq_len, cfg.lr, cfg.clip_norm) == ("Acrobot-v1", 10, 0.01, 5.0)
+    assert set(DEFAULTS["ppo"]) - set(vars(parse([])[0])) == set()
+
+
+@pytest.mark.parametrize("flags, needle", [
+    (["--alg", "a2c"], "'a2c'"),
+    (["--policy", "transformer"], "'transformer'"),
+    (["--env", "NoSuchEnv-v9"], "'NoSuchEnv-v9'"),
+    (["--env", "tests.toy_envs:CountdownMulti-v0"], "MultiDiscrete"),
+    (["--num-envs", "0"], "--num-envs must be > 0, got 0"),
+    (["--total-steps", "-5"], "--total-steps must be > 0"),
+    (["--lr", "abc"], "'abc'"),
+    (["--norm-obs", "maybe"], "'maybe'"),
+    (["--mask-obs", "7"], "index 7"),
+    (["--reward", "bogus"], "'bogus'"),
+    (["--critic", "none"], "--critic none"),
+    (["--resume", "/tmp/definitely-not-a-run"], "not a run folder"),
+])
+def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys, flags, needle):
+    logdir = tmp_path / "runs"
+    try:
+        code = main(flags + ["--logdir", str(logdir)])
+    except SystemExit as e:  # argparse's own errors
+        code = e.code
+    err = capsys.readouterr().err.strip()
+    assert code == 2
+    assert len(err.splitlines()) == 1, err
+    assert needle in err
+    assert not logdir.exists()
+
+
+def test_exit_status_of_the_real_command(tmp_path):
+    out = subprocess.run([sys.executable, "-m", "derl_rnn.run", "--policy", "nope", "--logdir", str(tmp_path)],
+                         capture_output=True, text=True)
+    assert out.returncode == 2
+    assert out.stderr.strip().splitlines()[-1].startswith("python -m derl_rnn.run: error: --policy 'nope'")
+    assert os.listdir(tmp_path) == []
+
+
+def test_help_lists_every_flag_with_its_default(capsys):
+    with pytest.raises(SystemExit):
+        main(["--alg", "reinforce", "--help"])
+    text = capsys.readouterr().out
+    for key in DEFAULTS["reinforce"]:
+        assert "--" + key.replace("_", "-") in text
+    assert "Acrobot-v1" in text
+
+
+def test_config_json_is_written(tmp_path):
+    assert main(["--env", "CartPole-v1", "--num-envs", "2", "--steps-per-env", "16", "--total-steps", "32",
+                 "--epochs", "1", "--minibatches", "1", "--logdir", str(tmp_path), "--run-name", "r"]) == 0
+    cfg = json.loads((tmp_path / "r" / "config.json").read_text())
+    assert cfg["env"] == "CartPole-v1" and cfg["units"] == 64 and cfg["alg"] == "ppo"
