@@ -54,6 +54,20 @@ class Trainer:
         self.reward_scaler.load(arrays["reward_scaler"])
         self.generator.reset(arrays["generator"]["state"])
 
+    def iterate(self) -> tuple[dict, list]:
+        """One update: collect, cut into sequences, update. -> (metrics, episodes that ended)."""
+        cfg = self.cfg
+        if self.alg.collects_episodes and self.update > 0:
+            self.runner.reset()
+        left = -(-(cfg.total_steps - self.step) // cfg.num_envs)  # end at the requested count
+        rollout = self.runner.collect(min(cfg.steps_per_env, left), self.alg.collects_episodes)
+        metrics = self.alg.update(self.alg.prepare(rollout), self.step / cfg.total_steps, self.rng)
+        self.step += int(rollout["valid"].sum())
+        self.update += 1
+        ended, self.runner.episodes = self.runner.episodes, []
+        self.recent.extend(ended)
+        return metrics, ended
+
     def train(self, resume: bool = False) -> None:
         cfg = self.cfg
         if resume:
@@ -64,15 +78,7 @@ class Trainer:
         self.runner.reset(seed=cfg.seed + 1_000_003 * self.update)
         try:
             while self.step < cfg.total_steps:
-                if self.alg.collects_episodes and self.update > 0:
-                    self.runner.reset()
-                left = -(-(cfg.total_steps - self.step) // cfg.num_envs)  # end at the requested count
-                rollout = self.runner.collect(min(cfg.steps_per_env, left), self.alg.collects_episodes)
-                metrics = self.alg.update(self.alg.prepare(rollout), self.step / cfg.total_steps, self.rng)
-                self.step += int(rollout["valid"].sum())
-                self.update += 1
-                ended, self.runner.episodes = self.runner.episodes, []
-                self.recent.extend(ended)
+                metrics, ended = self.iterate()
                 ret, length = (np.mean(self.recent, axis=0) if self.recent else (np.nan, np.nan))
                 logger.log(self.step, {"update": self.update, "episode_return": float(ret),
                                        "episode_length": float(length), "episodes": len(ended), **metrics})

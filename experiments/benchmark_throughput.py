@@ -1,0 +1,76 @@
+"""Env steps per second: raw vector env, rollout with the policy, end-to-end training.
+
+All three numbers for one (policy, num_envs) come from the same vector env in one
+process, so the ratios rollout/raw and training/raw are what to compare across
+machines. Each figure is the median over ``--repeats`` timings.
+
+    python experiments/benchmark_throughput.py                 # MLP and GRU, 1/8/16 envs
+    python experiments/benchmark_throughput.py --policies ltc --envs 16
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+import tempfile
+import time
+
+from derl_rnn.run import parse, validate
+from derl_rnn.trainer import Trainer
+
+
+def median_rate(fn, steps: int, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return steps / statistics.median(times)
+
+
+def measure(policy: str, num_envs: int, env: str, repeats: int, extra: list[str]) -> dict[str, float]:
+    cfg, _ = parse(["--policy", policy, "--num-envs", str(num_envs), "--env", env, *extra])
+    validate(cfg)
+    steps_per_env = 2048 // num_envs  # same 2048-step rollout as the default PPO settings
+    cfg.steps_per_env = steps_per_env
+    with tempfile.TemporaryDirectory() as run_dir:
+        trainer = Trainer(cfg, run_dir)
+        envs, runner = trainer.envs, trainer.runner
+        runner.reset(seed=0)
+        actions = [envs.action_space.sample() for _ in range(64)]
+
+        def raw():
+            for i in range(steps_per_env):
+                envs.step(actions[i % 64])
+
+        def train():
+            trainer.iterate()
+            trainer.save()
+
+        train()  # compile everything once
+        rollout = lambda: runner.collect(steps_per_env)
+        n = steps_per_env * num_envs
+        out = {"raw": median_rate(raw, n, repeats), "rollout": median_rate(rollout, n, repeats),
+               "train": median_rate(train, n, repeats)}
+        envs.close()
+    return out
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--policies", default="mlp,gru")
+    p.add_argument("--envs", default="1,8,16", help="vector env sizes")
+    p.add_argument("--env", default="InvertedPendulum-v5")
+    p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--extra", default="", help="more derl_rnn.run flags, e.g. '--solver euler'")
+    a = p.parse_args()
+    print(f"{'policy':8}{'envs':>5}{'raw/s':>10}{'rollout/s':>11}{'train/s':>10}{'rollout/raw':>13}"
+          f"{'train/raw':>11}")
+    for policy in a.policies.split(","):
+        for n in map(int, a.envs.split(",")):
+            r = measure(policy, n, a.env, a.repeats, a.extra.split())
+            print(f"{policy:8}{n:>5}{r['raw']:>10,.0f}{r['rollout']:>11,.0f}{r['train']:>10,.0f}"
+                  f"{r['rollout'] / r['raw']:>13.2f}{r['train'] / r['raw']:>11.2f}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
