@@ -45,3 +45,31 @@ def test_box_actions_are_clipped_for_the_env_but_stored_raw():
     t.runner.reset(seed=0)
     ro = t.runner.collect(5)
     assert np.abs(ro["action"]).max() > 1.0
+
+
+def test_masked_observation_entries_are_zero_and_async_envs_agree():
+    flags = ("--env", "tests.toy_envs:Countdown-v0", "--num-envs", "2", "--norm-obs", "false",
+             "--mask-obs", "0")
+    rollouts = []
+    for asynchronous in ("false", "true"):
+        t = trainer(*flags, "--asynchronous", asynchronous)
+        t.runner.reset(seed=0)
+        rollouts.append(t.runner.collect(4))
+        t.envs.close()
+    assert (rollouts[0]["obs"][..., 0] == 0).all() and (rollouts[0]["obs"][..., 1] == 1).all()
+    for k in ("obs", "reward", "terminated"):
+        np.testing.assert_array_equal(rollouts[0][k], rollouts[1][k])
+
+
+def test_report_reward_trains_on_1_minus_q_u2_but_logs_the_envs_own_return():
+    t = trainer("--env", "InvertedPendulum-v5", "--num-envs", "1", "--reward", "cartpole-report",
+                "--control-penalty", "0.5", "--norm-obs", "false", "--norm-reward", "false")
+    t.runner.reset(seed=0)
+    ro = t.runner.collect(200)
+    u = np.clip(ro["action"][..., 0], -3, 3)
+    term = ro["terminated"]
+    np.testing.assert_allclose(ro["reward"][~term], 1 - 0.5 * u[~term] ** 2, rtol=1e-5)
+    assert (ro["reward"][term] == -2).all() and term.sum() >= 1
+    first_len = int(np.argmax(term[:, 0])) + 1
+    # the env's own return: InvertedPendulum-v5 pays 1 per step that does not terminate
+    assert t.runner.episodes[0] == (float(first_len - 1), first_len)

@@ -99,3 +99,14 @@ def test_reinforce_gru_learns_cartpole_on_a_small_budget(tmp_path):
                  "--total-steps", "30000", "--logdir", str(tmp_path), "--run-name", "r"]) == 0
     curve = [float(r["episode_return"]) for r in rows(tmp_path / "r")]
     assert curve[0] < 40 and max(curve) > 100 and curve[-1] > 80, curve
+
+
+def test_non_finite_update_stops_with_a_clear_error():
+    import pytest
+    from tests.helpers import trainer
+    t = trainer(*TINY, "--policy", "gru", "--units", "8")
+    t.runner.reset(seed=0)
+    batch = t.alg.prepare(t.runner.collect(8))
+    t.policy.v_head.kernel.assign(np.full(t.policy.v_head.kernel.shape, np.nan, np.float32))
+    with pytest.raises(FloatingPointError, match="non-finite .*value_loss.* no checkpoint"):
+        t.alg.update(batch, 0.0, t.rng)
