@@ -31,7 +31,7 @@ class Encoder(keras.layers.Layer):
             self.cell = make_cell(kind, units, **(cell_options or {}))
             size = self.cell.state_size
             self.sizes = [size] if isinstance(size, int) else list(size)
-            self.rnn = keras.layers.RNN(self.cell, return_sequences=True)
+            self.rnn = keras.layers.RNN(self.cell, return_sequences=True, unroll=True)
 
     @property
     def state_size(self) -> int:

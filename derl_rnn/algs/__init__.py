@@ -24,9 +24,9 @@ def to_sequences(rollout: dict[str, np.ndarray], per_step: dict[str, np.ndarray]
 
 
 def batch_signature(batch: dict[str, np.ndarray]) -> dict[str, tf.TensorSpec]:
-    """Shapes with free batch and time axes, so a new rollout never retraces the update."""
-    return {k: tf.TensorSpec((None,) * (2 if k != "state0" else 1) + v.shape[2 if k != "state0" else 1:],
-                             tf.as_dtype(v.dtype)) for k, v in batch.items()}
+    """A free number of sequences, so a new rollout never retraces the update; the sequence
+    length stays static, so short sequences can be unrolled."""
+    return {k: tf.TensorSpec((None,) + v.shape[1:], tf.as_dtype(v.dtype)) for k, v in batch.items()}
 
 
 def policy_terms(policy, batch: dict[str, tf.Tensor]) -> tuple[tf.Tensor, tf.Tensor, tf.Tensor]:

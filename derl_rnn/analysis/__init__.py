@@ -1,0 +1,13 @@
+"""Looking inside trained policies, and running the studies that train them.
+
+Every function works on any saved run folder (``derl_rnn.checkpoint.load_policy``)
+and every plot is drawn on a bare ``matplotlib.figure.Figure`` (Agg, no display):
+
+- ``agent``: a saved policy acting in single envs exactly as in training (normalised
+  observations, carried inner state, clipped actions), and batched probes of it;
+- ``failures``: the report's failure-rate protocol; ``render``: frames of an episode;
+- ``portraits``, ``responses``, ``activations``, ``cell_drawing``: report figs. 8-12;
+- ``curves``: learning curves over seeds from progress.csv or TensorBoard events;
+- ``sweep``: the launcher every experiment trains through; ``experiment``: their
+  shared command line and settings.
+"""

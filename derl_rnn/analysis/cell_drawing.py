@@ -1,0 +1,81 @@
+"""The drawing of a trained cell (report fig. 9): inputs -> neurons -> motor outputs.
+
+Inputs (the observation entries) on the left, the actor's neurons on a circle in the
+middle, the policy's outputs (the action means, through ``pi_head``, the report's
+W_out) on the right. Every connection is drawn with width and colour by its weight
+relative to the strongest of its kind (W_in, W_rec, W_out), so each kind reads on its
+own scale; connections under ``min_weight`` of that are left out to keep 32-neuron
+cells legible. Neurons are coloured by their time constant tau, which only the
+continuous-time cells with a leak (LTC, CT-RNN) have.
+"""
+from __future__ import annotations
+
+import numpy as np
+from matplotlib import cm, colors
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle, FancyArrowPatch
+
+from derl_rnn.analysis.agent import Agent
+from derl_rnn.analysis.figures import obs_names, save_figure
+
+WEIGHT_CMAP = cm.coolwarm
+TAU_CMAP = cm.viridis
+
+
+def cell_weights(agent: Agent) -> dict[str, np.ndarray]:
+    """-> w_in (inputs, N), w_rec (N from, N to), w_out (N, outputs), tau (N,) of the actor's cell."""
+    cell = getattr(agent.policy.actor, "cell", None)
+    if cell is None or not hasattr(cell, "tau"):
+        raise ValueError(f"the cell drawing needs a cell with time constants (ltc or ctrnn); "
+                         f"policy {agent.cfg.policy!r} has none")
+    return {"w_in": cell.w_in.numpy(), "w_rec": cell.w_rec.numpy(),
+            "w_out": agent.policy.pi_head.kernel.numpy(), "tau": cell.tau.numpy()}
+
+
+def _edge(ax, start, end, weight: float, scale: float, rad: float = 0.0) -> None:
+    ax.add_patch(FancyArrowPatch(start, end, arrowstyle="-|>", mutation_scale=8, shrinkA=9, shrinkB=9,
+                                 connectionstyle=f"arc3,rad={rad}", lw=0.3 + 3.0 * abs(weight) / scale,
+                                 color=WEIGHT_CMAP(0.5 + 0.5 * weight / scale), alpha=0.8, zorder=1))
+
+
+def _column(count: int, x: float) -> np.ndarray:
+    return np.stack([np.full(count, x), np.linspace(1, -1, count) if count > 1 else np.zeros(1)], 1)
+
+
+def draw_cell(agent: Agent, path: str, min_weight: float = 0.05) -> str:
+    """Draw the actor's cell -> the PNG's path. Raises ValueError for cells without time constants."""
+    w = cell_weights(agent)
+    n_in, n = w["w_in"].shape
+    n_out = w["w_out"].shape[1]
+    angles = np.pi / 2 - 2 * np.pi * np.arange(n) / n
+    neurons = np.stack([2.0 + 0.9 * np.cos(angles), 0.9 * np.sin(angles)], 1)
+    inputs, outputs = _column(n_in, 0.0), _column(n_out, 4.0)
+    fig = Figure(figsize=(9, 6), layout="constrained")
+    ax = fig.add_subplot()
+    for name, (src, dst) in {"w_in": (inputs, neurons), "w_rec": (neurons, neurons),
+                             "w_out": (neurons, outputs)}.items():
+        weights = w[name]
+        scale = float(np.max(np.abs(weights))) or 1.0
+        for i, j in zip(*np.nonzero(np.abs(weights) >= min_weight * scale)):
+            if name == "w_rec" and i == j:  # self-connection: a ring around the neuron
+                ax.add_patch(Circle(neurons[i], 0.13, fill=False, lw=0.3 + 3.0 * abs(weights[i, j]) / scale,
+                                    color=WEIGHT_CMAP(0.5 + 0.5 * weights[i, j] / scale), zorder=1))
+            else:
+                _edge(ax, src[i], dst[j], weights[i, j], scale, rad=0.25 if name == "w_rec" else 0.0)
+    tau_norm = colors.Normalize(float(w["tau"].min()), float(w["tau"].max()) + 1e-6)
+    for i, (pos, tau) in enumerate(zip(neurons, w["tau"])):
+        ax.add_patch(Circle(pos, 0.09, color=TAU_CMAP(tau_norm(tau)), ec="k", zorder=3))
+        ax.annotate(str(i + 1), pos, ha="center", va="center", fontsize=7, color="w", zorder=4)
+    for pos, name in zip(inputs, obs_names(agent)):
+        ax.add_patch(Circle(pos, 0.07, color="0.6", zorder=3))
+        ax.annotate(name, pos - (0.12, 0), ha="right", va="center")
+    for k, pos in enumerate(outputs):
+        ax.add_patch(Circle(pos, 0.07, color="0.3", zorder=3))
+        ax.annotate(f"u{k}" if n_out > 1 else "u", pos + (0.12, 0), ha="left", va="center")
+    fig.colorbar(cm.ScalarMappable(tau_norm, TAU_CMAP), ax=ax, label="time constant tau", shrink=0.6)
+    fig.colorbar(cm.ScalarMappable(colors.Normalize(-1, 1), WEIGHT_CMAP), ax=ax, shrink=0.6,
+                 label="weight / strongest of its kind")
+    ax.set(xlim=(-0.6, 4.6), ylim=(-1.3, 1.3), aspect="equal")
+    ax.set_axis_off()
+    ax.set_title(f"{agent.cfg.policy} cell, {n} neurons: inputs -> neurons -> motor outputs")
+    return save_figure(fig, path)

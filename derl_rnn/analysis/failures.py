@@ -1,0 +1,49 @@
+"""The report's failure-rate protocol (section 4.3): how often a trained policy drops the pole.
+
+Per policy: ``runs`` simulations with different seeds, ``steps`` env steps each; every
+termination is a failure, counted, after which the env resets and the run continues,
+so one run can fail several times. Truncation (the time limit) resets without counting.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from derl_rnn.analysis.agent import Agent, rollout
+
+RUNS, STEPS = 20, 128
+
+
+@dataclasses.dataclass(frozen=True)
+class FailureReport:
+    """Failures of each run, and the mean over runs of the reward summed over each run's steps
+    (the reward the policy was trained on)."""
+
+    failures: tuple[int, ...]
+    mean_return: float
+
+    @property
+    def total(self) -> int:
+        return sum(self.failures)
+
+    def lines(self) -> list[str]:
+        """Human-readable summary, as the evaluate command prints it."""
+        per_run = " ".join(str(f) for f in self.failures)
+        return [f"failures per run: {per_run}",
+                f"total failures: {self.total} in {len(self.failures)} runs",
+                f"mean return per run: {self.mean_return:.2f}"]
+
+
+def failure_rate(agent: Agent, runs: int = RUNS, steps: int = STEPS, seed: int = 0) -> FailureReport:
+    """Run the protocol with seeds ``seed, seed + 1, ...``; the agent decides deterministic or sampled."""
+    env = agent.make_env()
+    failures, returns = [], []
+    try:
+        for i in range(runs):
+            rec = rollout(agent, env, steps, seed=seed + i)
+            failures.append(int(rec["terminated"].sum()))
+            returns.append(float(rec["reward"].sum()))
+    finally:
+        env.close()
+    return FailureReport(tuple(failures), float(np.mean(returns)))
