@@ -62,7 +62,8 @@ def draw_cell(agent: Agent, path: str, min_weight: float = 0.05) -> str:
                                     color=WEIGHT_CMAP(0.5 + 0.5 * weights[i, j] / scale), zorder=1))
             else:
                 _edge(ax, src[i], dst[j], weights[i, j], scale, rad=0.25 if name == "w_rec" else 0.0)
-    tau_norm = colors.Normalize(float(w["tau"].min()), float(w["tau"].max()) + 1e-6)
+    low, high = float(w["tau"].min()), float(w["tau"].max())
+    tau_norm = colors.Normalize(*((low, high) if high - low > 1e-3 * high else (0.9 * low, 1.1 * high)))
     for i, (pos, tau) in enumerate(zip(neurons, w["tau"])):
         ax.add_patch(Circle(pos, 0.09, color=TAU_CMAP(tau_norm(tau)), ec="k", zorder=3))
         ax.annotate(str(i + 1), pos, ha="center", va="center", fontsize=7, color="w", zorder=4)

@@ -1,0 +1,82 @@
+"""What the scripts in experiments/ share: their command line, the report's settings, sizes, tables.
+
+Every experiment runs end to end with its defaults (the study as published); ``--quick``
+shrinks it to a few minutes on 2 cores, and ``--tiny`` to a smoke test of well under a
+minute (fewer runs, a few thousand steps, Euler with one sub-step for the ODE cells)
+that only shows the pipeline works. Each size writes to its own root folder, so a
+quick run never resumes a full one.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+from typing import Sequence, TypeVar
+
+from derl_rnn.analysis.failures import FailureReport
+
+T = TypeVar("T")
+
+# The report's PPO settings on the MuJoCo cart-pole (DESIGN.md); the rest are derl_rnn's PPO defaults
+# (2048-step rollouts, 10 epochs x 32 minibatches, clip 0.2, Adam eps 1e-5, lr annealed to 0).
+REPORT_PPO = ("--alg", "ppo", "--env", "InvertedPendulum-v5", "--reward", "cartpole-report",
+              "--lr", "2e-4", "--vf-coef", "0.25", "--ent-coef", "0", "--max-grad-norm", "0.5")
+# the smoke-test size: tiny rollouts and a cheap ODE step, so a run compiles and trains in seconds
+TINY_PPO = ("--num-envs", "2", "--steps-per-env", "64", "--epochs", "2", "--minibatches", "2",
+            "--solver", "euler", "--unfolds", "1")
+CONVERGED_LENGTH = 950.0  # the mean episode length (of 1000 at most) that counts as solved
+
+
+def parser(doc: str) -> argparse.ArgumentParser:
+    """The shared flags; a script adds its own."""
+    p = argparse.ArgumentParser(description=doc.split("\n")[0],
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    size = p.add_mutually_exclusive_group()
+    size.add_argument("--quick", action="store_true", help="a few minutes: fewer runs and steps")
+    size.add_argument("--tiny", action="store_true", help="a smoke test of under a minute")
+    p.add_argument("--root", default="", help="folder of the runs and figures ('' = runs/<script>[-quick|-tiny])")
+    p.add_argument("--workers", type=int, default=2, help="training processes at a time")
+    return p
+
+
+def size(args: argparse.Namespace) -> str:
+    return "tiny" if args.tiny else "quick" if args.quick else "full"
+
+
+def pick(args: argparse.Namespace, full: T, quick: T, tiny: T) -> T:
+    """The value for this size."""
+    return {"full": full, "quick": quick, "tiny": tiny}[size(args)]
+
+
+def root(args: argparse.Namespace, script: str) -> str:
+    """The experiment's folder: runs/<script name> with the size as a suffix, unless --root says."""
+    if args.root:
+        return args.root
+    name = os.path.splitext(os.path.basename(script))[0]
+    return os.path.join("runs", name + ("" if size(args) == "full" else f"-{size(args)}"))
+
+
+def succeeded(statuses: dict[str, int]) -> list[str]:
+    """Names of the runs that trained to the end; prints the ones that did not."""
+    for name, code in statuses.items():
+        if code != 0:
+            print(f"warning: run {name} exited with {code}; it is left out of the figures")
+    return [name for name, code in statuses.items() if code == 0]
+
+
+def evaluate_runs(run_dirs: dict[str, str], runs: int, steps: int) -> dict[str, FailureReport]:
+    """The failure protocol on each run (label -> folder), deterministic actions."""
+    from derl_rnn.analysis.agent import Agent
+    from derl_rnn.analysis.failures import failure_rate
+    return {label: failure_rate(Agent.load(d), runs, steps) for label, d in run_dirs.items()}
+
+
+def write_table(path: str, header: Sequence[str], rows: Sequence[Sequence]) -> str:
+    """Write a CSV and print it as aligned columns -> the CSV's path."""
+    with open(path, "w", newline="") as f:
+        csv.writer(f).writerows([header, *rows])
+    text = [[str(c) for c in header]] + [["-" if c is None else str(c) for c in r] for r in rows]
+    widths = [max(len(r[i]) for r in text) for i in range(len(header))]
+    for r in text:
+        print("  ".join(c.rjust(w) for c, w in zip(r, widths)))
+    return path

@@ -1,0 +1,94 @@
+"""The launcher every experiment trains through: runs in parallel processes, restartable.
+
+Each run is ``python -m derl_rnn.run FLAGS --logdir ROOT --run-name NAME`` in its own
+process (TensorFlow keeps per-process state, and a crash stays in its run), with
+its output in ``ROOT/NAME.log``. Launching the same sweep again is always safe:
+
+- a finished run (progress.csv's last step has reached the requested total) is skipped;
+- an interrupted one (config and checkpoint, short of the total) continues with
+  ``--resume``, with ``--total-steps`` when the sweep now asks for more;
+- a folder killed before its first checkpoint holds nothing to keep and starts over.
+"""
+from __future__ import annotations
+
+import concurrent.futures
+import csv
+import dataclasses
+import os
+import shutil
+import subprocess
+import sys
+import time
+
+from derl_rnn import checkpoint
+from derl_rnn.logger import PROGRESS
+from derl_rnn.run import parse
+
+
+@dataclasses.dataclass(frozen=True)
+class RunSpec:
+    """One training run: its folder name under the sweep's root and its ``derl_rnn.run`` flags
+    (without --logdir and --run-name)."""
+
+    name: str
+    flags: tuple[str, ...]
+
+    @property
+    def total_steps(self) -> int:
+        return parse(list(self.flags))[0].total_steps
+
+
+def last_step(run_dir: str) -> int:
+    """The step of progress.csv's last row (0 if none)."""
+    path = os.path.join(run_dir, PROGRESS)
+    if not os.path.isfile(path):
+        return 0
+    with open(path) as f:
+        rows = list(csv.DictReader(f))
+    return int(rows[-1]["step"]) if rows else 0
+
+
+def plan(spec: RunSpec, root: str) -> list[str] | None:
+    """The ``derl_rnn.run`` arguments that bring ``spec`` to its total, or None when it is finished."""
+    run_dir = os.path.join(root, spec.name)
+    total = spec.total_steps
+    if checkpoint.is_run(run_dir):
+        if last_step(run_dir) >= total:
+            return None
+        more = [] if checkpoint.read_config(run_dir).total_steps >= total else ["--total-steps", str(total)]
+        return ["--resume", run_dir, *more]
+    if os.path.exists(run_dir):  # killed before its first checkpoint
+        shutil.rmtree(run_dir)
+    return [*spec.flags, "--logdir", root, "--run-name", spec.name]
+
+
+def _run(spec: RunSpec, root: str, args: list[str]) -> int:
+    with open(os.path.join(root, spec.name + ".log"), "a") as log:
+        log.write(f"$ python -m derl_rnn.run {' '.join(args)}\n")
+        log.flush()
+        return subprocess.run([sys.executable, "-m", "derl_rnn.run", *args], stdout=log,
+                              stderr=subprocess.STDOUT).returncode
+
+
+def launch(specs: list[RunSpec], root: str, workers: int = 2) -> dict[str, int]:
+    """Bring every run of ``specs`` to its total with ``workers`` processes at a time ->
+    exit status by run name (0 for runs already finished). Prints one line per run."""
+    names = [s.name for s in specs]
+    if len(set(names)) != len(names):
+        raise ValueError("run names in a sweep must be unique")
+    os.makedirs(root, exist_ok=True)
+    todo = {spec.name: (spec, plan(spec, root)) for spec in specs}
+    status = {name: 0 for name, (_, args) in todo.items() if args is None}
+    for name in status:
+        print(f"{name}: finished, skipped", flush=True)
+    start = time.time()
+    with concurrent.futures.ThreadPoolExecutor(max(1, workers)) as pool:
+        futures = {pool.submit(_run, spec, root, args): (name, args[0] == "--resume")
+                   for name, (spec, args) in todo.items() if args is not None}
+        for done in concurrent.futures.as_completed(futures):
+            name, resumed = futures[done]
+            status[name] = done.result()
+            how = "resumed" if resumed else "trained"
+            print(f"{name}: {how}, exit {status[name]} ({time.time() - start:.0f} s; log {root}/{name}.log)",
+                  flush=True)
+    return {name: status[name] for name in names}
