@@ -14,6 +14,7 @@ import os
 from typing import Sequence, TypeVar
 
 from derl_rnn.analysis.failures import FailureReport
+from derl_rnn.analysis.sweep import RunSpec
 
 T = TypeVar("T")
 
@@ -54,6 +55,14 @@ def root(args: argparse.Namespace, script: str) -> str:
         return args.root
     name = os.path.splitext(os.path.basename(script))[0]
     return os.path.join("runs", name + ("" if size(args) == "full" else f"-{size(args)}"))
+
+
+def cartpole_run(args: argparse.Namespace, name: str, policy: str, units: int, steps: int, seed: int,
+                 extra: Sequence[str] = ()) -> RunSpec:
+    """A PPO run on the report's cart-pole task with its settings (tiny: the smoke-test size)."""
+    flags = (*REPORT_PPO, "--policy", policy, "--units", str(units), "--total-steps", str(steps),
+             "--seed", str(seed), *(TINY_PPO if args.tiny else ()), *extra)
+    return RunSpec(name, flags)
 
 
 def succeeded(statuses: dict[str, int]) -> list[str]:

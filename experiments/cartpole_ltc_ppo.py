@@ -1,0 +1,51 @@
+"""Report fig. 14: sample efficiency of LTC policies of 4 sizes against an MLP, PPO on the cart-pole.
+
+``InvertedPendulum-v5`` with the report's reward (-2 on failure, else 1 - 0.2 u^2) and
+its PPO settings (lr 2e-4, value coefficient 0.25, entropy 0, 2048-step rollouts,
+10 x 32 minibatches, global-norm clip 0.5), LTC actor and critic with 5, 8, 16 and 32
+neurons and the 2x64 MLP reference, several seeds each. The report's claims: the
+fastest LTC converges in about 30,000 steps, the MLP about 3 times faster, and fewer
+neurons learn more slowly. Writes ``ROOT/episode_length.png`` (the env's own episode
+length, mean of the last 20 episodes, against env steps) and ``ROOT/convergence.csv``:
+env steps to convergence, the first step where that mean reaches 950.
+
+    python experiments/cartpole_ltc_ppo.py [--quick | --tiny] [--workers N] [--seeds N]
+"""
+import os
+import sys
+
+import numpy as np
+
+from derl_rnn.analysis import experiment
+from derl_rnn.analysis.curves import first_reach, plot_curves, read_curve
+from derl_rnn.analysis.sweep import launch
+
+
+def main(argv=None) -> int:
+    p = experiment.parser(__doc__)
+    p.add_argument("--seeds", type=int, default=3)
+    args = p.parse_args(argv)
+    root = experiment.root(args, __file__)
+    steps = experiment.pick(args, full=400_000, quick=20_000, tiny=512)
+    counts = experiment.pick(args, full=(5, 8, 16, 32), quick=(5, 16), tiny=(5,))
+    seeds = range(experiment.pick(args, args.seeds, 1, 1))
+    settings = {f"LTC {n}": ("ltc", n) for n in counts} | {"MLP 2x64": ("mlp", 64)}
+    specs = {label: [experiment.cartpole_run(args, f"{kind}{units}-s{s}", kind, units, steps, s) for s in seeds]
+             for label, (kind, units) in settings.items()}
+    done = set(experiment.succeeded(launch([r for runs in specs.values() for r in runs], root, args.workers)))
+    groups = {label: [os.path.join(root, r.name) for r in runs if r.name in done] for label, runs in specs.items()}
+    print(plot_curves(groups, os.path.join(root, "episode_length.png"), threshold=experiment.CONVERGED_LENGTH,
+                      title="InvertedPendulum-v5, report's reward: episode length (max 1000)"))
+    rows = []
+    for label, dirs in groups.items():
+        reached = [first_reach(*read_curve(d), experiment.CONVERGED_LENGTH) for d in dirs]
+        hits = [r for r in reached if r is not None]
+        rows.append((label, f"{len(hits)}/{len(dirs)}", int(np.mean(hits)) if hits else None,
+                     " ".join("-" if r is None else str(int(r)) for r in reached)))
+    experiment.write_table(os.path.join(root, "convergence.csv"),
+                           ("policy", "converged", "mean steps to 950", "steps to 950 per seed"), rows)
+    return 0 if done else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,48 @@
+"""Memory on the cart-pole: velocities hidden (``--mask-obs 2,3``), LTC vs GRU vs MLP.
+
+The policy sees only x and alpha; balancing needs the velocities, so a policy has to
+estimate them from what it has seen. The recurrent policies (LTC and GRU, 16 units)
+train with truncated BPTT over sequences of 8 steps (``--seq-len 8``: memory needs
+gradients through time), the MLP (2x64, memoryless) with single steps, all with the
+same budget and the report's PPO settings and reward. The report could not solve a
+masked task with LTC cells. Writes ``ROOT/episode_length.png`` and ``ROOT/failures.csv``
+(failure protocol on each final policy, on the masked env).
+
+    python experiments/masked_cartpole.py [--quick | --tiny] [--workers N] [--seeds N]
+"""
+import os
+import sys
+
+from derl_rnn.analysis import experiment
+from derl_rnn.analysis.curves import plot_curves
+from derl_rnn.analysis.sweep import launch
+
+POLICIES = {"LTC 16": ("ltc", 16, 8), "GRU 16": ("gru", 16, 8), "MLP 2x64": ("mlp", 64, 1)}  # kind, units, L
+
+
+def main(argv=None) -> int:
+    p = experiment.parser(__doc__)
+    p.add_argument("--seeds", type=int, default=3)
+    args = p.parse_args(argv)
+    root = experiment.root(args, __file__)
+    steps = experiment.pick(args, full=400_000, quick=20_000, tiny=256)
+    seeds = range(experiment.pick(args, args.seeds, 1, 1))
+    runs, eval_steps = experiment.pick(args, (20, 128), (20, 128), (2, 128))
+    specs = {label: [experiment.cartpole_run(args, f"{kind}{units}-s{s}", kind, units, steps, s,
+                                             ("--mask-obs", "2,3", "--seq-len", str(seq_len)))
+                     for s in seeds] for label, (kind, units, seq_len) in POLICIES.items()}
+    done = set(experiment.succeeded(launch([r for rs in specs.values() for r in rs], root, args.workers)))
+    groups = {label: [os.path.join(root, r.name) for r in rs if r.name in done] for label, rs in specs.items()}
+    print(plot_curves(groups, os.path.join(root, "episode_length.png"), threshold=experiment.CONVERGED_LENGTH,
+                      title="InvertedPendulum-v5, velocities masked: episode length"))
+    reports = experiment.evaluate_runs({os.path.basename(d): d for ds in groups.values() for d in ds},
+                                       runs, eval_steps)
+    label_of = {r.name: label for label, rs in specs.items() for r in rs}
+    rows = [(label_of[name], name, r.total, round(r.mean_return, 1)) for name, r in reports.items()]
+    experiment.write_table(os.path.join(root, "failures.csv"),
+                           ("policy", "run", f"failures in {runs} x {eval_steps} steps", "mean return per run"), rows)
+    return 0 if done else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
