@@ -68,8 +68,14 @@ def test_help_lists_every_flag_with_its_default(capsys):
     assert "Acrobot-v1" in text
 
 
-def test_config_json_is_written(tmp_path):
+def test_config_json_and_tensorboard_curves_are_written(tmp_path):
     assert main(["--env", "CartPole-v1", "--num-envs", "2", "--steps-per-env", "16", "--total-steps", "32",
                  "--epochs", "1", "--minibatches", "1", "--logdir", str(tmp_path), "--run-name", "r"]) == 0
     cfg = json.loads((tmp_path / "r" / "config.json").read_text())
     assert cfg["env"] == "CartPole-v1" and cfg["units"] == 64 and cfg["alg"] == "ppo"
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+    events = EventAccumulator(str(tmp_path / "r" / "tb")).Reload()
+    tags = set(events.Tags()["tensors"]) | set(events.Tags()["scalars"])
+    assert {"episode_return", "policy_loss", "approx_kl", "clip_frac", "explained_variance", "lr"} <= tags
+    steps = [e.step for e in (events.Tensors("policy_loss") or events.Scalars("policy_loss"))]
+    assert steps == [32]  # x-axis: env steps
