@@ -12,8 +12,6 @@ import argparse
 import os
 import sys
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; read when mujoco is first imported
-
 
 def build_parser() -> argparse.ArgumentParser:
     from derl_rnn.analysis.failures import RUNS, STEPS
@@ -31,6 +29,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(sys.argv[1:] if argv is None else argv)
+    if args.render:
+        os.environ.setdefault("MUJOCO_GL", "egl")  # headless; read when mujoco is first imported
     prog = "python -m derl_rnn.evaluate"
     if args.runs < 1 or args.steps < 1:
         print(f"{prog}: error: --runs and --steps must be >= 1", file=sys.stderr)

@@ -13,7 +13,7 @@ import sys
 
 from derl_rnn.analysis import experiment
 from derl_rnn.analysis.curves import plot_curves, read_curve
-from derl_rnn.analysis.sweep import RunSpec, launch
+from derl_rnn.analysis.sweep import RunSpec
 
 BLOG_CLAIM = 100  # steps per episode after training
 
@@ -28,16 +28,15 @@ def main(argv=None) -> int:
     specs = [RunSpec(f"gru-s{s}", ("--alg", "reinforce", "--env", "Acrobot-v1", "--policy", "gru",
                                    "--units", "16", "--seq-len", "10", "--total-steps", str(steps),
                                    "--seed", str(s))) for s in seeds]
-    names = experiment.succeeded(launch(specs, root, args.workers))
-    if not names:
+    dirs = experiment.train_groups(args, root, {"gru": specs})["gru"]
+    if not dirs:
         return 1
-    dirs = [os.path.join(root, n) for n in names]
     print(plot_curves({"GRU 16, REINFORCE": dirs}, os.path.join(root, "episode_length.png"), x="update",
                       threshold=BLOG_CLAIM, title="Acrobot-v1: episode length vs iterations (lower is better)"))
     rows = []
-    for name, d in zip(names, dirs):
+    for d in dirs:
         updates, length = read_curve(d, "episode_length", "update")
-        rows.append((name, int(updates[-1]), round(float(length[-1]), 1)))
+        rows.append((os.path.basename(d), int(updates[-1]), round(float(length[-1]), 1)))
     experiment.write_table(os.path.join(root, "final.csv"),
                            ("run", "iterations", "mean episode length, last 20 episodes"), rows)
     return 0

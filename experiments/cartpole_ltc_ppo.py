@@ -18,7 +18,6 @@ import numpy as np
 
 from derl_rnn.analysis import experiment
 from derl_rnn.analysis.curves import first_reach, plot_curves, read_curve
-from derl_rnn.analysis.sweep import launch
 
 
 def main(argv=None) -> int:
@@ -32,8 +31,7 @@ def main(argv=None) -> int:
     settings = {f"LTC {n}": ("ltc", n) for n in counts} | {"MLP 2x64": ("mlp", 64)}
     specs = {label: [experiment.cartpole_run(args, f"{kind}{units}-s{s}", kind, units, steps, s) for s in seeds]
              for label, (kind, units) in settings.items()}
-    done = set(experiment.succeeded(launch([r for runs in specs.values() for r in runs], root, args.workers)))
-    groups = {label: [os.path.join(root, r.name) for r in runs if r.name in done] for label, runs in specs.items()}
+    groups = experiment.train_groups(args, root, specs)
     print(plot_curves(groups, os.path.join(root, "episode_length.png"), threshold=experiment.CONVERGED_LENGTH,
                       title="InvertedPendulum-v5, report's reward: episode length (max 1000)"))
     rows = []
@@ -44,7 +42,7 @@ def main(argv=None) -> int:
                      " ".join("-" if r is None else str(int(r)) for r in reached)))
     experiment.write_table(os.path.join(root, "convergence.csv"),
                            ("policy", "converged", "mean steps to 950", "steps to 950 per seed"), rows)
-    return 0 if done else 1
+    return 0 if any(groups.values()) else 1
 
 
 if __name__ == "__main__":

@@ -15,7 +15,6 @@ import sys
 
 from derl_rnn.analysis import experiment
 from derl_rnn.analysis.curves import plot_curves
-from derl_rnn.analysis.sweep import launch
 
 POLICIES = {"LTC 16": ("ltc", 16, 8), "GRU 16": ("gru", 16, 8), "MLP 2x64": ("mlp", 64, 1)}  # kind, units, L
 
@@ -31,17 +30,14 @@ def main(argv=None) -> int:
     specs = {label: [experiment.cartpole_run(args, f"{kind}{units}-s{s}", kind, units, steps, s,
                                              ("--mask-obs", "2,3", "--seq-len", str(seq_len)))
                      for s in seeds] for label, (kind, units, seq_len) in POLICIES.items()}
-    done = set(experiment.succeeded(launch([r for rs in specs.values() for r in rs], root, args.workers)))
-    groups = {label: [os.path.join(root, r.name) for r in rs if r.name in done] for label, rs in specs.items()}
+    groups = experiment.train_groups(args, root, specs)
     print(plot_curves(groups, os.path.join(root, "episode_length.png"), threshold=experiment.CONVERGED_LENGTH,
                       title="InvertedPendulum-v5, velocities masked: episode length"))
-    reports = experiment.evaluate_runs({os.path.basename(d): d for ds in groups.values() for d in ds},
-                                       runs, eval_steps)
-    label_of = {r.name: label for label, rs in specs.items() for r in rs}
-    rows = [(label_of[name], name, r.total, round(r.mean_return, 1)) for name, r in reports.items()]
+    rows = [(label, os.path.basename(d), r.total, round(r.mean_return, 1)) for label, dirs in groups.items()
+            for d, r in zip(dirs, experiment.evaluate_runs(dirs, runs, eval_steps))]
     experiment.write_table(os.path.join(root, "failures.csv"),
                            ("policy", "run", f"failures in {runs} x {eval_steps} steps", "mean return per run"), rows)
-    return 0 if done else 1
+    return 0 if any(groups.values()) else 1
 
 
 if __name__ == "__main__":

@@ -18,7 +18,6 @@ from matplotlib.figure import Figure
 
 from derl_rnn.analysis import experiment
 from derl_rnn.analysis.figures import save_figure
-from derl_rnn.analysis.sweep import launch
 
 
 def plot_failures(points: list[tuple[int, int]], path: str, runs: int, steps: int) -> str:
@@ -45,16 +44,15 @@ def main(argv=None) -> int:
     counts = experiment.pick(args, full=(5, 6, 7, 8, 16, 32), quick=(5, 8, 32), tiny=(5, 6))
     seeds = range(experiment.pick(args, args.seeds, 1, 1))
     runs, eval_steps = experiment.pick(args, (20, 128), (20, 128), (2, 128))
-    specs = [experiment.cartpole_run(args, f"ltc{n}-s{s}", "ltc", n, steps, s) for n in counts for s in seeds]
-    done = experiment.succeeded(launch(specs, root, args.workers))
-    reports = experiment.evaluate_runs({name: os.path.join(root, name) for name in done}, runs, eval_steps)
-    units = {spec.name: int(spec.name[3:].split("-")[0]) for spec in specs}
-    rows = [(units[name], name, r.total, round(r.mean_return, 1)) for name, r in reports.items()]
+    specs = {n: [experiment.cartpole_run(args, f"ltc{n}-s{s}", "ltc", n, steps, s) for s in seeds] for n in counts}
+    groups = experiment.train_groups(args, root, specs)
+    rows = [(n, os.path.basename(d), r.total, round(r.mean_return, 1)) for n, dirs in groups.items()
+            for d, r in zip(dirs, experiment.evaluate_runs(dirs, runs, eval_steps))]
     experiment.write_table(os.path.join(root, "failures.csv"),
                            ("neurons", "run", "failures", "mean return per run"), sorted(rows))
     if rows:
         print(plot_failures([(n, f) for n, _, f, _ in rows], os.path.join(root, "failures.png"), runs, eval_steps))
-    return 0 if done else 1
+    return 0 if rows else 1
 
 
 if __name__ == "__main__":

@@ -18,7 +18,6 @@ from derl_rnn.analysis.agent import Agent
 from derl_rnn.analysis.cell_drawing import draw_cell
 from derl_rnn.analysis.portraits import plot_portraits
 from derl_rnn.analysis.responses import plot_responses
-from derl_rnn.analysis.sweep import launch
 
 FIGURES = {"portraits": plot_portraits, "responses": plot_responses, "activations": plot_activations,
            "cell": draw_cell}
@@ -33,7 +32,7 @@ def main(argv=None) -> int:
     if not run_dirs:
         steps = experiment.pick(args, full=400_000, quick=20_000, tiny=256)
         specs = [experiment.cartpole_run(args, f"ltc{n}-s0", "ltc", n, steps, 0) for n in (5, 32)]
-        run_dirs = [os.path.join(root, name) for name in experiment.succeeded(launch(specs, root, args.workers))]
+        run_dirs = experiment.train_groups(args, root, {"runs": specs})["runs"]
     for run_dir in run_dirs:
         agent = Agent.load(run_dir)
         name = os.path.basename(os.path.normpath(run_dir))

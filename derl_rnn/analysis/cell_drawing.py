@@ -32,41 +32,46 @@ def cell_weights(agent: Agent) -> dict[str, np.ndarray]:
             "w_out": agent.policy.pi_head.kernel.numpy(), "tau": cell.tau.numpy()}
 
 
-def _edge(ax, start, end, weight: float, scale: float, rad: float = 0.0) -> None:
-    ax.add_patch(FancyArrowPatch(start, end, arrowstyle="-|>", mutation_scale=8, shrinkA=9, shrinkB=9,
-                                 connectionstyle=f"arc3,rad={rad}", lw=0.3 + 3.0 * abs(weight) / scale,
-                                 color=WEIGHT_CMAP(0.5 + 0.5 * weight / scale), alpha=0.8, zorder=1))
+def _edge(ax, start, end, weight: float, width: float, rad: float = 0.0) -> None:
+    """``weight`` relative to the strongest of its kind, in [-1, 1]; ``width`` the line width of 1."""
+    ax.add_patch(FancyArrowPatch(start, end, arrowstyle="-|>", mutation_scale=8, shrinkA=8, shrinkB=8,
+                                 connectionstyle=f"arc3,rad={rad}", lw=width * (0.1 + abs(weight)),
+                                 color=WEIGHT_CMAP(0.5 + 0.5 * weight), alpha=0.8, zorder=1))
 
 
 def _column(count: int, x: float) -> np.ndarray:
     return np.stack([np.full(count, x), np.linspace(1, -1, count) if count > 1 else np.zeros(1)], 1)
 
 
-def draw_cell(agent: Agent, path: str, min_weight: float = 0.05) -> str:
-    """Draw the actor's cell -> the PNG's path. Raises ValueError for cells without time constants."""
+def draw_cell(agent: Agent, path: str, min_weight: float | None = None) -> str:
+    """Draw the actor's cell -> the PNG's path; ``min_weight`` defaults to 0.05, or 0.3 above
+    8 neurons. Raises ValueError for cells without time constants."""
     w = cell_weights(agent)
     n_in, n = w["w_in"].shape
     n_out = w["w_out"].shape[1]
+    min_weight = min_weight if min_weight is not None else 0.05 if n <= 8 else 0.3
+    width = 3.0 * min(1.0, 8 / n)  # thinner lines where there are many
+    node = min(0.09, 2.5 / n)
     angles = np.pi / 2 - 2 * np.pi * np.arange(n) / n
-    neurons = np.stack([2.0 + 0.9 * np.cos(angles), 0.9 * np.sin(angles)], 1)
+    neurons = np.stack([2.0 + np.cos(angles), np.sin(angles)], 1)
     inputs, outputs = _column(n_in, 0.0), _column(n_out, 4.0)
     fig = Figure(figsize=(9, 6), layout="constrained")
     ax = fig.add_subplot()
     for name, (src, dst) in {"w_in": (inputs, neurons), "w_rec": (neurons, neurons),
                              "w_out": (neurons, outputs)}.items():
         weights = w[name]
-        scale = float(np.max(np.abs(weights))) or 1.0
-        for i, j in zip(*np.nonzero(np.abs(weights) >= min_weight * scale)):
+        relative = weights / (float(np.max(np.abs(weights))) or 1.0)
+        for i, j in zip(*np.nonzero(np.abs(relative) >= min_weight)):
             if name == "w_rec" and i == j:  # self-connection: a ring around the neuron
-                ax.add_patch(Circle(neurons[i], 0.13, fill=False, lw=0.3 + 3.0 * abs(weights[i, j]) / scale,
-                                    color=WEIGHT_CMAP(0.5 + 0.5 * weights[i, j] / scale), zorder=1))
+                ax.add_patch(Circle(neurons[i], 1.5 * node, fill=False, lw=width * (0.1 + abs(relative[i, j])),
+                                    color=WEIGHT_CMAP(0.5 + 0.5 * relative[i, j]), zorder=1))
             else:
-                _edge(ax, src[i], dst[j], weights[i, j], scale, rad=0.25 if name == "w_rec" else 0.0)
+                _edge(ax, src[i], dst[j], relative[i, j], width, rad=0.25 if name == "w_rec" else 0.0)
     low, high = float(w["tau"].min()), float(w["tau"].max())
     tau_norm = colors.Normalize(*((low, high) if high - low > 1e-3 * high else (0.9 * low, 1.1 * high)))
     for i, (pos, tau) in enumerate(zip(neurons, w["tau"])):
-        ax.add_patch(Circle(pos, 0.09, color=TAU_CMAP(tau_norm(tau)), ec="k", zorder=3))
-        ax.annotate(str(i + 1), pos, ha="center", va="center", fontsize=7, color="w", zorder=4)
+        ax.add_patch(Circle(pos, node, color=TAU_CMAP(tau_norm(tau)), ec="k", zorder=3))
+        ax.annotate(str(i + 1), pos, ha="center", va="center", fontsize=7 if n <= 16 else 5, color="w", zorder=4)
     for pos, name in zip(inputs, obs_names(agent)):
         ax.add_patch(Circle(pos, 0.07, color="0.6", zorder=3))
         ax.annotate(name, pos - (0.12, 0), ha="right", va="center")
@@ -76,7 +81,7 @@ def draw_cell(agent: Agent, path: str, min_weight: float = 0.05) -> str:
     fig.colorbar(cm.ScalarMappable(tau_norm, TAU_CMAP), ax=ax, label="time constant tau", shrink=0.6)
     fig.colorbar(cm.ScalarMappable(colors.Normalize(-1, 1), WEIGHT_CMAP), ax=ax, shrink=0.6,
                  label="weight / strongest of its kind")
-    ax.set(xlim=(-0.6, 4.6), ylim=(-1.3, 1.3), aspect="equal")
+    ax.set(xlim=(-0.6, 4.6), ylim=(-1.2, 1.2), aspect="equal")
     ax.set_axis_off()
     ax.set_title(f"{agent.cfg.policy} cell, {n} neurons: inputs -> neurons -> motor outputs")
     return save_figure(fig, path)

@@ -11,10 +11,10 @@ from __future__ import annotations
 import argparse
 import csv
 import os
-from typing import Sequence, TypeVar
+from typing import Mapping, Sequence, TypeVar
 
 from derl_rnn.analysis.failures import FailureReport
-from derl_rnn.analysis.sweep import RunSpec
+from derl_rnn.analysis.sweep import RunSpec, launch
 
 T = TypeVar("T")
 
@@ -65,7 +65,7 @@ def cartpole_run(args: argparse.Namespace, name: str, policy: str, units: int, s
     return RunSpec(name, flags)
 
 
-def succeeded(statuses: dict[str, int]) -> list[str]:
+def _succeeded(statuses: dict[str, int]) -> list[str]:
     """Names of the runs that trained to the end; prints the ones that did not."""
     for name, code in statuses.items():
         if code != 0:
@@ -73,11 +73,20 @@ def succeeded(statuses: dict[str, int]) -> list[str]:
     return [name for name, code in statuses.items() if code == 0]
 
 
-def evaluate_runs(run_dirs: dict[str, str], runs: int, steps: int) -> dict[str, FailureReport]:
-    """The failure protocol on each run (label -> folder), deterministic actions."""
+def train_groups(args: argparse.Namespace, root: str,
+                 specs: Mapping[str, Sequence[RunSpec]]) -> dict[str, list[str]]:
+    """Launch every run of every group (label -> runs, e.g. the seeds of one setting) ->
+    label -> folders of the runs that trained to the end."""
+    statuses = launch([spec for group in specs.values() for spec in group], root, args.workers)
+    done = set(_succeeded(statuses))
+    return {label: [os.path.join(root, s.name) for s in group if s.name in done] for label, group in specs.items()}
+
+
+def evaluate_runs(run_dirs: Sequence[str], runs: int, steps: int) -> list[FailureReport]:
+    """The failure protocol on each run, deterministic actions."""
     from derl_rnn.analysis.agent import Agent
     from derl_rnn.analysis.failures import failure_rate
-    return {label: failure_rate(Agent.load(d), runs, steps) for label, d in run_dirs.items()}
+    return [failure_rate(Agent.load(d), runs, steps) for d in run_dirs]
 
 
 def write_table(path: str, header: Sequence[str], rows: Sequence[Sequence]) -> str:

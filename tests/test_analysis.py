@@ -1,0 +1,124 @@
+"""Evaluation and plots on small saved runs: a hand-built policy with a known failure count, and
+every figure drawn headless into a non-empty PNG."""
+import os
+
+import numpy as np
+import pytest
+
+from derl_rnn.analysis import activations, cell_drawing, curves, portraits, responses
+from derl_rnn.analysis.agent import Agent
+from derl_rnn.analysis.failures import failure_rate
+from derl_rnn.analysis.render import RenderError, render_episode
+from derl_rnn.evaluate import main as evaluate
+from derl_rnn.logger import Logger
+from derl_rnn.trainer import write_config
+from tests.helpers import trainer
+
+PNG = b"\x89PNG"
+
+
+def saved_run(run_dir, *flags, edit=None):
+    """A run folder from a freshly built (untrained) policy; ``edit(policy)`` may set its weights."""
+    t = trainer("--num-envs", "1", "--reward", "cartpole-report", *flags, run_dir=str(run_dir))
+    if edit:
+        edit(t.policy)
+    write_config(t.cfg, str(run_dir))
+    t.save()
+    return str(run_dir)
+
+
+def push_right(policy):
+    """Action mean 10 whatever the input (clipped to the env's 3), and almost no noise."""
+    policy.pi_head.kernel.assign(np.zeros(policy.pi_head.kernel.shape))
+    policy.pi_head.bias.assign([10.0])
+    policy.log_std.assign([-30.0])
+
+
+@pytest.fixture(scope="module")
+def pusher(tmp_path_factory):
+    return saved_run(tmp_path_factory.mktemp("pusher"), "--policy", "mlp", "--norm-obs", "false", edit=push_right)
+
+
+@pytest.fixture(scope="module")
+def ltc(tmp_path_factory):
+    return Agent.load(saved_run(tmp_path_factory.mktemp("ltc"), "--policy", "ltc", "--units", "3"))
+
+
+# Pushing with the full force u = 3 from InvertedPendulum-v5's start (angles within 0.01 rad) tips the
+# pole past 0.2 rad on the 3rd step of every episode (measured over seeds 0-19, the same for u = 3 from
+# any start that close). 128 steps hold 42 whole episodes (126 steps) and 2 steps of a 43rd: 42 failures.
+# Each episode earns 2 x (1 - 0.2 * 3^2) - 2 = -3.6 with the report's reward, the 2 extra steps -1.6.
+@pytest.mark.parametrize("deterministic", [True, False])
+def test_pushing_one_way_fails_every_third_step(pusher, deterministic):
+    report = failure_rate(Agent.load(pusher, deterministic=deterministic), runs=20, steps=128)
+    assert report.failures == (42,) * 20 and report.total == 840
+    assert report.mean_return == pytest.approx(42 * -3.6 - 1.6)
+
+
+def test_evaluate_command(pusher, tmp_path, capsys):
+    assert evaluate([pusher, "--runs", "2", "--steps", "9"]) == 0
+    out = capsys.readouterr().out
+    assert "failures per run: 3 3" in out and "total failures: 6 in 2 runs" in out
+    assert evaluate([str(tmp_path / "missing")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "is not a run folder" in err[0]
+
+
+def test_render_writes_frames_or_says_why(pusher, tmp_path, monkeypatch):
+    monkeypatch.setenv("MUJOCO_GL", os.environ.get("MUJOCO_GL", "egl"))  # headless, where there is EGL
+    try:
+        paths = render_episode(Agent.load(pusher), str(tmp_path / "frames"), steps=3)
+    except RenderError as e:
+        assert "\n" not in str(e) and "MUJOCO_GL" in str(e)
+    else:
+        print("rendered", paths[-1])
+        assert len(paths) == 4 and all(open(p, "rb").read(4) in (PNG, b"GIF8") for p in paths)
+
+
+@pytest.mark.parametrize("draw", [portraits.plot_portraits, responses.plot_responses,
+                                  activations.plot_activations, cell_drawing.draw_cell])
+def test_every_plot_writes_a_png(ltc, tmp_path, draw):
+    path = draw(ltc, str(tmp_path / "sub" / "figure.png"))
+    assert open(path, "rb").read(4) == PNG
+
+
+def test_portrait_state_can_be_given(ltc, tmp_path):
+    portraits.plot_portraits(ltc, str(tmp_path / "p.png"), state=np.full(ltc.policy.state_size, 0.5))
+    with pytest.raises(ValueError, match="entries"):
+        portraits.plot_portraits(ltc, str(tmp_path / "p.png"), state=np.zeros(2))
+
+
+def test_plots_of_neurons_need_neurons(pusher, tmp_path):
+    mlp = Agent.load(pusher)
+    for draw in (responses.plot_responses, activations.plot_activations):
+        with pytest.raises(ValueError, match="no inner state"):
+            draw(mlp, str(tmp_path / "x.png"))
+    with pytest.raises(ValueError, match="time constants"):
+        cell_drawing.draw_cell(mlp, str(tmp_path / "x.png"))
+
+
+def test_flow_response_is_next_state_minus_start(ltc):
+    nxt, flow = (responses.neuron_responses(ltc, levels=(0.5,), points=3, quantity=q) for q in ("next", "flow"))
+    np.testing.assert_allclose(flow, nxt - 0.5, atol=1e-6)
+
+
+def test_curves_from_csv_and_tensorboard_agree(tmp_path):
+    runs = []
+    for seed, offset in enumerate((0.0, 100.0)):
+        run_dir = tmp_path / f"s{seed}"
+        run_dir.mkdir()
+        logger = Logger(str(run_dir), 400, "test")
+        for step in (100, 200, 300, 400):
+            logger.log(step, {"update": step // 100, "episode_return": step + offset, "episode_length": step + offset})
+        logger.close()
+        runs.append(str(run_dir))
+    x, y = curves.read_curve(runs[1])
+    assert list(x) == [100, 200, 300, 400] and list(y) == [200, 300, 400, 500]
+    assert curves.first_reach(x, y, 350) == 300 and curves.first_reach(x, y, 501) is None
+    (tmp_path / "s1" / "progress.csv").unlink()
+    tx, ty = curves.read_curve(runs[1], x="update")
+    assert list(tx) == [1, 2, 3, 4] and list(ty) == [200, 300, 400, 500]
+    grid, mean, std = curves.mean_band([curves.read_curve(r) for r in runs], points=4)
+    np.testing.assert_allclose(mean, grid + 50)
+    np.testing.assert_allclose(std, 50)
+    assert open(curves.plot_curves({"a": runs}, str(tmp_path / "c.png"), threshold=350), "rb").read(4) == PNG

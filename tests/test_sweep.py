@@ -1,0 +1,58 @@
+"""The launcher: finished runs are skipped, interrupted ones resumed, empty ones restarted; and an
+experiment's --tiny size runs end to end through it."""
+import json
+import os
+
+import numpy as np
+
+from derl_rnn.analysis.sweep import RunSpec, last_step, launch, plan
+
+FLAGS = ("--alg", "reinforce", "--env", "Acrobot-v1", "--units", "4", "--total-steps")
+
+
+def fake_run(root, name, saved_total, progress_steps, checkpoint=True):
+    """A run folder as the trainer leaves it (only what the launcher reads)."""
+    run_dir = os.path.join(root, name)
+    os.makedirs(run_dir)
+    with open(os.path.join(run_dir, "config.json"), "w") as f:
+        json.dump({"total_steps": saved_total}, f)
+    if checkpoint:
+        np.savez(os.path.join(run_dir, "checkpoint.npz"), x=np.zeros(1))
+    with open(os.path.join(run_dir, "progress.csv"), "w") as f:
+        f.write("step,update\n" + "".join(f"{s},{i}\n" for i, s in enumerate(progress_steps)))
+    return run_dir
+
+
+def test_plan_for_each_state_of_a_run_folder(tmp_path):
+    root = str(tmp_path)
+    spec = lambda name, total: RunSpec(name, FLAGS + (str(total),))  # noqa: E731
+    fake_run(root, "finished", 1000, [500, 1000])
+    assert plan(spec("finished", 1000), root) is None
+    interrupted = fake_run(root, "interrupted", 1000, [500])
+    assert plan(spec("interrupted", 1000), root) == ["--resume", interrupted]
+    assert plan(spec("finished", 2000), root) == ["--resume", os.path.join(root, "finished"), "--total-steps", "2000"]
+    empty = fake_run(root, "empty", 1000, [], checkpoint=False)
+    assert plan(spec("empty", 1000), root) == [*FLAGS, "1000", "--logdir", root, "--run-name", "empty"]
+    assert not os.path.exists(empty)
+    assert plan(spec("new", 1000), root)[-1] == "new"
+
+
+def test_tiny_experiment_then_relaunch_skips_then_resumes(tmp_path, capsys):
+    """The blog's experiment at its smoke-test size (one seed, two 500-step episodes, through the
+    launcher); launched again nothing retrains; asked for more steps the run continues."""
+    import experiments.acrobot_gru_reinforce as acrobot
+    root = str(tmp_path)
+    assert acrobot.main(["--tiny", "--root", root]) == 0
+    assert os.path.getsize(os.path.join(root, "episode_length.png")) > 0
+    with open(os.path.join(root, "final.csv")) as f:
+        assert f.read().splitlines()[1].startswith("gru-s0,2,")
+    run_dir = os.path.join(root, "gru-s0")
+    stamp = os.path.getmtime(os.path.join(run_dir, "checkpoint.npz"))
+    capsys.readouterr()
+    assert acrobot.main(["--tiny", "--root", root]) == 0
+    assert "gru-s0: finished, skipped" in capsys.readouterr().out
+    assert os.path.getmtime(os.path.join(run_dir, "checkpoint.npz")) == stamp
+    # a resumed run keeps its saved config: only the new total matters
+    assert launch([RunSpec("gru-s0", ("--alg", "reinforce", "--total-steps", "1500"))], root) == {"gru-s0": 0}
+    assert "resumed, exit 0" in capsys.readouterr().out
+    assert last_step(run_dir) == 1500
