@@ -18,7 +18,7 @@ from derl_rnn.analysis.sweep import RunSpec
 BLOG_CLAIM = 100  # steps per episode after training
 
 
-def main(argv=None) -> int:
+def main(argv: list[str] | None = None) -> int:
     p = experiment.parser(__doc__)
     p.add_argument("--seeds", type=int, default=3)
     args = p.parse_args(argv)

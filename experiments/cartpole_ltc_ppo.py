@@ -20,7 +20,7 @@ from derl_rnn.analysis import experiment
 from derl_rnn.analysis.curves import first_reach, plot_curves, read_curve
 
 
-def main(argv=None) -> int:
+def main(argv: list[str] | None = None) -> int:
     p = experiment.parser(__doc__)
     p.add_argument("--seeds", type=int, default=3)
     args = p.parse_args(argv)

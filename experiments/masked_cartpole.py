@@ -19,7 +19,7 @@ from derl_rnn.analysis.curves import plot_curves
 POLICIES = {"LTC 16": ("ltc", 16, 8), "GRU 16": ("gru", 16, 8), "MLP 2x64": ("mlp", 64, 1)}  # kind, units, L
 
 
-def main(argv=None) -> int:
+def main(argv: list[str] | None = None) -> int:
     p = experiment.parser(__doc__)
     p.add_argument("--seeds", type=int, default=3)
     args = p.parse_args(argv)

@@ -35,7 +35,7 @@ def plot_failures(points: list[tuple[int, int]], path: str, runs: int, steps: in
     return save_figure(fig, path)
 
 
-def main(argv=None) -> int:
+def main(argv: list[str] | None = None) -> int:
     p = experiment.parser(__doc__)
     p.add_argument("--seeds", type=int, default=3)
     args = p.parse_args(argv)

@@ -23,7 +23,7 @@ FIGURES = {"portraits": plot_portraits, "responses": plot_responses, "activation
            "cell": draw_cell}
 
 
-def main(argv=None) -> int:
+def main(argv: list[str] | None = None) -> int:
     p = experiment.parser(__doc__)
     p.add_argument("--run-dir", nargs="*", default=[], help="trained runs to draw instead of training two")
     args = p.parse_args(argv)

@@ -97,6 +97,16 @@ def test_plots_of_neurons_need_neurons(pusher, tmp_path):
         cell_drawing.draw_cell(mlp, str(tmp_path / "x.png"))
 
 
+def test_probes_hide_what_the_env_hides(tmp_path):
+    """A policy trained with velocities masked never saw them: portraits must not show it any."""
+    agent = Agent.load(saved_run(tmp_path, "--policy", "gru", "--units", "3", "--mask-obs", "2,3"))
+    obs = np.array([[0.1, 0.05, 0.0, 0.0], [0.1, 0.05, 1.0, -1.0]], np.float32)
+    state = np.zeros((2, agent.policy.state_size), np.float32)
+    action, value, next_state = agent.probe(obs, state)
+    assert action[0] == action[1] and value[0] == value[1]
+    np.testing.assert_array_equal(next_state[0], next_state[1])
+
+
 def test_flow_response_is_next_state_minus_start(ltc):
     nxt, flow = (responses.neuron_responses(ltc, levels=(0.5,), points=3, quantity=q) for q in ("next", "flow"))
     np.testing.assert_allclose(flow, nxt - 0.5, atol=1e-6)

@@ -26,6 +26,7 @@ class Agent:
         self.policy, self.obs_norm, self.cfg = policy, obs_norm, cfg
         self.generator = tf.random.Generator.from_seed(seed)
         self._act = policy.make_act(self.generator, deterministic=deterministic, jit=False)
+        self.masked = parse_mask(cfg.mask_obs)  # entries the env hides from the policy
         env = self.make_env()
         self.action_space = env.action_space
         env.close()
@@ -44,7 +45,7 @@ class Agent:
     def make_env(self, render_mode: str | None = None) -> gym.Env:
         """The env as the run was trained on: same masking and reward."""
         cfg = self.cfg
-        return make_env(cfg.env, mask_obs=parse_mask(cfg.mask_obs), reward=cfg.reward,
+        return make_env(cfg.env, mask_obs=self.masked, reward=cfg.reward,
                         control_penalty=cfg.control_penalty, render_mode=render_mode)
 
     def reset(self, seed: int | None = None) -> None:
@@ -66,8 +67,11 @@ class Agent:
         return self._to_env(action.numpy()[0]), float(value.numpy()[0])
 
     def probe(self, raw_obs: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Deterministic response to a batch of raw observations (B, D) from inner states (B, S):
-        -> (actions as the env receives them (B, A), values (B,), next inner states (B, S))."""
+        """Deterministic response to a batch of raw observations (B, D) from inner states (B, S),
+        masked as the env would -> (actions as the env receives them (B, A), values (B,), next
+        inner states (B, S))."""
+        raw_obs = np.array(raw_obs, np.float32)
+        raw_obs[:, self.masked] = 0.0
         params, value, next_state = self.policy.step(tf.constant(self.obs_norm(raw_obs)),
                                                      tf.constant(state, tf.float32))
         params = params.numpy()
