@@ -27,14 +27,13 @@ class CTRNNCell(OdeCell):
                                        name="tau_raw")
 
     @property
-    def dynamics_weights(self) -> list:
-        return super().dynamics_weights + [self.tau_raw]
-
-    @property
     def tau(self) -> tf.Tensor:
-        """The time constants, for plots of the cell."""
+        """The time constants (> 0), for the solver and for plots of the cell."""
         return tf.nn.softplus(self.tau_raw)
 
-    def dynamics(self, x: tf.Tensor, inputs: tf.Tensor, params: Params) -> tf.Tensor:
-        w_in, w_rec, bias, tau_raw = params
-        return -x / tf.nn.softplus(tau_raw) + tf.tanh(self.synapse(x, inputs, w_in, w_rec, bias))
+    def flow_params(self) -> list:
+        return super().flow_params() + [1.0 / self.tau]
+
+    def dynamics(self, x: tf.Tensor, u: tf.Tensor, params: Params) -> tf.Tensor:
+        w_rec, inv_tau = params
+        return -x * inv_tau + tf.tanh(self.synapse(x, u, w_rec))

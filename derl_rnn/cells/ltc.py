@@ -4,10 +4,10 @@
     f_i = tanh(sum_j W_in_ij I_j + sum_j W_rec_ij x_j + mu_i)
 
 tau_i = softplus(tau_raw_i) > 0, initialised to 1; A_i (the reversal potential,
-"bias" in the report) is free, initialised U(-1, 1); mu is the shared bias weight.
-The effective decay rate is 1/tau_i + f_i: with tanh (the report's choice, not
-the sigmoid of Hasani et al.) it turns negative where f_i < -1/tau_i, and there
-x_i grows; at the initial tau = 1 it is >= 0 everywhere.
+"bias" in the report) is free, initialised U(-1, 1); mu is the shared ``bias``
+weight. The effective decay rate is 1/tau_i + f_i: with tanh (the report's
+choice, not the sigmoid of Hasani et al.) it turns negative where f_i < -1/tau_i,
+and there x_i grows; at the initial tau = 1 it is >= 0 everywhere.
 
 Semi-implicit step (Hasani et al.'s fused solver): x <- (x + h f A) / (1 + h (1/tau + f)).
 Its denominator is >= 1 - h + h/tau > 0 for h <= 1, so it never divides by zero
@@ -29,18 +29,15 @@ class LTCCell(CTRNNCell):
         self.reversal = self.add_weight(shape=(self.units,), initializer=keras.initializers.RandomUniform(-1.0, 1.0),
                                         name="reversal")
 
-    @property
-    def dynamics_weights(self) -> list:
-        return super().dynamics_weights + [self.reversal]
+    def flow_params(self) -> list:
+        return super().flow_params() + [tf.convert_to_tensor(self.reversal)]
 
-    def _terms(self, x: tf.Tensor, inputs: tf.Tensor, params: Params) -> tuple:
-        w_in, w_rec, mu, tau_raw, reversal = params
-        return tf.tanh(self.synapse(x, inputs, w_in, w_rec, mu)), 1.0 / tf.nn.softplus(tau_raw), reversal
-
-    def dynamics(self, x: tf.Tensor, inputs: tf.Tensor, params: Params) -> tf.Tensor:
-        f, inv_tau, reversal = self._terms(x, inputs, params)
+    def dynamics(self, x: tf.Tensor, u: tf.Tensor, params: Params) -> tf.Tensor:
+        w_rec, inv_tau, reversal = params
+        f = tf.tanh(self.synapse(x, u, w_rec))
         return -x * inv_tau + f * (reversal - x)
 
-    def semi_implicit_step(self, x: tf.Tensor, inputs: tf.Tensor, params: Params, h: float) -> tf.Tensor:
-        f, inv_tau, reversal = self._terms(x, inputs, params)
+    def semi_implicit_step(self, x: tf.Tensor, u: tf.Tensor, params: Params, h: float) -> tf.Tensor:
+        w_rec, inv_tau, reversal = params
+        f = tf.tanh(self.synapse(x, u, w_rec))
         return (x + h * f * reversal) / (1.0 + h * (inv_tau + f))

@@ -17,8 +17,9 @@ from derl_rnn.cells.ode import OdeCell, Params
 class RNNODECell(OdeCell):
     """dx/dt = tanh(W_in I + W_rec x + b), state carried across env steps."""
 
-    def dynamics(self, x: tf.Tensor, inputs: tf.Tensor, params: Params) -> tf.Tensor:
-        return tf.tanh(self.synapse(x, inputs, *params))
+    def dynamics(self, x: tf.Tensor, u: tf.Tensor, params: Params) -> tf.Tensor:
+        (w_rec,) = params
+        return tf.tanh(self.synapse(x, u, w_rec))
 
 
 @keras.saving.register_keras_serializable(package="derl_rnn")

@@ -1,7 +1,11 @@
 """ODE solvers and gradients shared by the continuous-time cells.
 
-A cell's state obeys dx/dt = f(x, I, params) with the input I held fixed over one
-environment step of length ``dt``. This module integrates that over the step:
+A cell's state obeys dx/dt = f(x, u, params) over one environment step of length
+``dt``, where u is the input's drive (e.g. W_in I + b), held fixed over the step
+and computed once per env step by the cell, outside the solver. That matters for
+memory as much as for speed: a graph executor runs every input-only op as soon as
+it can, so computing W_in I inside f would hold one copy per solver stage alive.
+This module integrates f over the step:
 
 - ``euler`` / ``rk4``: ``unfolds`` fixed sub-steps of size dt/unfolds;
 - ``semi_implicit``: the fused LTC step x <- (x + h f A) / (1 + h (1/tau + f))
@@ -15,7 +19,7 @@ Gradients (``grad``):
   discretised map, memory grows with the number of steps);
 - ``adjoint``: adjoint sensitivity, memory independent of the number of steps.
   For euler/rk4 it is the hand-written ``_adjoint_solve`` below: it integrates
-  the augmented system (x, a, dL/dI, dL/dparams) backwards over the step with the
+  the augmented system (x, a, dL/du, dL/dparams) backwards over the step with the
   same stepper, starting from the stored state at the end of the env step (each
   env step is its own checkpoint). For dopri it is TFP's own adjoint.
 
@@ -38,9 +42,9 @@ SOLVERS = ("euler", "rk4", "semi_implicit", "dopri")
 GRADS = ("bptt", "adjoint")
 
 Params = Sequence[tf.Tensor]
-# f(x, inputs, params) -> dx/dt; must use only its arguments (no captured weights).
+# f(x, u, params) -> dx/dt; must use only its arguments (no captured weights).
 Dynamics = Callable[[tf.Tensor, tf.Tensor, Params], tf.Tensor]
-# step(x, inputs, params, h) -> x after one sub-step of size h.
+# step(x, u, params, h) -> x after one sub-step of size h.
 Step = Callable[[tf.Tensor, tf.Tensor, Params, float], tf.Tensor]
 _Deriv = Callable[[list], list]
 
@@ -74,6 +78,13 @@ class OdeOptions:
             )
 
 
+    @property
+    def xla_differentiable(self) -> bool:
+        """Whether jit_compile=True can build the backward pass: not for dopri+bptt,
+        whose TFP loop has no iteration bound for XLA to size its stacks by."""
+        return not (self.solver == "dopri" and self.grad == "bptt")
+
+
 def _axpy(s: list, h: float, k: list) -> list:
     return [si + h * ki for si, ki in zip(s, k)]
 
@@ -93,28 +104,37 @@ def _rk4(deriv: _Deriv, s: list, h: float) -> list:
 _STEPPERS = {"euler": _euler, "rk4": _rk4}
 
 
-def _run(stepper: Callable, deriv: _Deriv, s: list, h: float, steps: int) -> list:
-    # ``steps`` is small and static: a Python loop unrolls into one graph, which
-    # is faster than tf.while_loop for a handful of steps and XLA-friendly.
+def _run(stepper: Callable, deriv: _Deriv, s: list, h: float, steps: int, in_step: bool = False) -> list:
+    """``steps`` steps of ``stepper``; ``in_step`` finishes every component before the next step.
+
+    ``steps`` is small and static: a Python loop unrolls into one graph, which is
+    faster than tf.while_loop for a handful of steps and XLA-friendly. In the
+    adjoint's augmented system nothing feeds the parameter gradients back into
+    (x, a), so a graph executor races ahead along (x, a) and holds every step's
+    stage terms for the gradient sums: O(steps) memory. ``in_step`` forbids that.
+    """
     for _ in range(steps):
         s = stepper(deriv, s, h)
+        if in_step:
+            with tf.control_dependencies(s):
+                s = [tf.identity(t) for t in s]
     return s
 
 
 def _adjoint_solve(
-    f: Dynamics, stepper: Callable, x0: tf.Tensor, inputs: tf.Tensor, params: Params, h: float, steps: int
+    f: Dynamics, stepper: Callable, x0: tf.Tensor, u: tf.Tensor, params: Params, h: float, steps: int
 ) -> tf.Tensor:
     """Fixed-step solve whose gradient comes from the backward augmented ODE."""
 
     @tf.custom_gradient
-    def solve(x0, inputs, *params):
-        x1 = _run(stepper, lambda s: [f(s[0], inputs, params)], [x0], h, steps)[0]
+    def solve(x0, u, *params):
+        x1 = _run(stepper, lambda s: [f(s[0], u, params)], [x0], h, steps)[0]
 
         def grad_fn(dx1):
             # Fresh copies: in a graph the backward pass lives in its own FuncGraph,
             # where the forward tensors are captures; a tape watching the
             # originals would see no path from them and return zeros.
-            wrt = [tf.identity(w) for w in (inputs, *params)]
+            wrt = [tf.identity(w) for w in (u, *params)]
 
             def augmented(s):
                 x, a = s[0], s[1]
@@ -126,31 +146,31 @@ def _adjoint_solve(
                 return [dx] + [-g for g in vjps]
 
             start = [x1, dx1] + [tf.zeros_like(w) for w in wrt]
-            return _run(stepper, augmented, start, -h, steps)[1:]
+            return _run(stepper, augmented, start, -h, steps, in_step=True)[1:]
 
         return x1, grad_fn
 
-    return solve(x0, inputs, *params)
+    return solve(x0, u, *params)
 
 
-def _dopri_solve(f: Dynamics, x0: tf.Tensor, inputs: tf.Tensor, params: Params, options: OdeOptions) -> tf.Tensor:
+def _dopri_solve(f: Dynamics, x0: tf.Tensor, u: tf.Tensor, params: Params, options: OdeOptions) -> tf.Tensor:
     solver = tfp.math.ode.DormandPrince(
         rtol=options.rtol, atol=options.atol, first_step_size=options.dt / options.unfolds
     )
     t0 = tf.constant(0.0, x0.dtype)
     times = tf.constant([options.dt], x0.dtype)
 
-    def ode_fn(t, x, inputs, params):
-        return f(x, inputs, params)
+    def ode_fn(t, x, u, params):
+        return f(x, u, params)
 
     if options.grad == "adjoint":
         results = solver.solve(ode_fn, t0, x0, solution_times=times,
-                               constants={"inputs": inputs, "params": tuple(params)})
+                               constants={"u": u, "params": tuple(params)})
     else:
         # TFP's public ``solve`` always differentiates by its adjoint; its
         # ``_solve`` is the same adaptive loop without that custom gradient, so
         # autodiff goes through the accepted and rejected Runge-Kutta steps.
-        results = solver._solve(ode_fn=functools.partial(ode_fn, inputs=inputs, params=tuple(params)),
+        results = solver._solve(ode_fn=functools.partial(ode_fn, u=u, params=tuple(params)),
                                 initial_time=t0, initial_state=x0, solution_times=times)
     return results.states[-1]
 
@@ -158,7 +178,7 @@ def _dopri_solve(f: Dynamics, x0: tf.Tensor, inputs: tf.Tensor, params: Params, 
 def integrate(
     f: Dynamics,
     x0: tf.Tensor,
-    inputs: tf.Tensor,
+    u: tf.Tensor,
     params: Params,
     options: OdeOptions,
     semi_implicit_step: Optional[Step] = None,
@@ -167,27 +187,29 @@ def integrate(
     params = tuple(params)
     h = options.dt / options.unfolds
     if options.solver == "dopri":
-        return _dopri_solve(f, x0, inputs, params, options)
+        return _dopri_solve(f, x0, u, params, options)
     if options.solver == "semi_implicit":
         if semi_implicit_step is None:
             raise ValueError("solver 'semi_implicit' is only defined for the LTC cell")
         x = x0
         for _ in range(options.unfolds):
-            x = semi_implicit_step(x, inputs, params, h)
+            x = semi_implicit_step(x, u, params, h)
         return x
     stepper = _STEPPERS[options.solver]
     if options.grad == "adjoint":
-        return _adjoint_solve(f, stepper, x0, inputs, params, h, options.unfolds)
-    return _run(stepper, lambda s: [f(s[0], inputs, params)], [x0], h, options.unfolds)[0]
+        return _adjoint_solve(f, stepper, x0, u, params, h, options.unfolds)
+    return _run(stepper, lambda s: [f(s[0], u, params)], [x0], h, options.unfolds)[0]
 
 
 class OdeCell(keras.layers.Layer):
     """Base of the continuous-time cells: state x, output x, x(t+dt) = solve(dx/dt = f).
 
-    It owns the synapse weights every family shares, the pre-activation
-    ``inputs @ w_in + x @ w_rec + bias``. Subclasses add their own weights in
-    ``build``, extend ``dynamics_weights`` (the tensors ``dynamics`` receives, in
-    order) and define ``dynamics``; only the LTC defines ``semi_implicit_step``.
+    It owns the synapse weights every family shares: the drive u = W_in I + b,
+    computed once per env step (``drive``), and W_rec, with the shared
+    pre-activation u + W_rec x (``synapse``). Subclasses add weights in ``build``,
+    extend ``flow_params`` (the tensors ``dynamics`` receives, in order, computed
+    from the weights outside the solver so their transforms run once per env
+    step) and define ``dynamics``; only the LTC defines ``semi_implicit_step``.
     ``start_state`` lets a non-recurrent cell (Neural ODE) start each env step
     from its input instead of the carried state.
     """
@@ -220,16 +242,19 @@ class OdeCell(keras.layers.Layer):
         self.w_rec = self.add_weight(shape=(self.units, self.units), initializer="orthogonal", name="w_rec")
         self.bias = self.add_weight(shape=(self.units,), initializer="zeros", name="bias")
 
-    @property
-    def dynamics_weights(self) -> list:
-        return [self.w_in, self.w_rec, self.bias]
+    def drive(self, inputs: tf.Tensor) -> tf.Tensor:
+        """u = W_in I + b: the input's part of the pre-activation, fixed over an env step."""
+        return tf.matmul(inputs, self.w_in) + self.bias
+
+    def flow_params(self) -> list:
+        return [tf.convert_to_tensor(self.w_rec)]  # a tensor, not the variable (see module doc)
 
     @staticmethod
-    def synapse(x: tf.Tensor, inputs: tf.Tensor, w_in: tf.Tensor, w_rec: tf.Tensor, bias: tf.Tensor) -> tf.Tensor:
-        """The shared pre-activation W_in I + W_rec x + b."""
-        return tf.matmul(inputs, w_in) + tf.matmul(x, w_rec) + bias
+    def synapse(x: tf.Tensor, u: tf.Tensor, w_rec: tf.Tensor) -> tf.Tensor:
+        """The shared pre-activation W_in I + W_rec x + b, with u = W_in I + b."""
+        return u + tf.matmul(x, w_rec)
 
-    def dynamics(self, x: tf.Tensor, inputs: tf.Tensor, params: Params) -> tf.Tensor:
+    def dynamics(self, x: tf.Tensor, u: tf.Tensor, params: Params) -> tf.Tensor:
         raise NotImplementedError
 
     def start_state(self, inputs: tf.Tensor, state: tf.Tensor) -> tf.Tensor:
@@ -238,9 +263,8 @@ class OdeCell(keras.layers.Layer):
 
     def call(self, inputs, states):
         state = states[0] if isinstance(states, (list, tuple)) else states
-        params = [tf.convert_to_tensor(w) for w in self.dynamics_weights]  # tensors, not variables
-        x = integrate(self.dynamics, self.start_state(inputs, state), inputs, params, self.options,
-                      self.semi_implicit_step)
+        x = integrate(self.dynamics, self.start_state(inputs, state), self.drive(inputs), self.flow_params(),
+                      self.options, self.semi_implicit_step)
         return x, [x]
 
     def get_initial_state(self, batch_size: int) -> list:
