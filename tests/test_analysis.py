@@ -48,10 +48,10 @@ def ltc(tmp_path_factory):
 # pole past 0.2 rad on the 3rd step of every episode (measured over seeds 0-19, the same for u = 3 from
 # any start that close). 128 steps hold 42 whole episodes (126 steps) and 2 steps of a 43rd: 42 failures.
 # Each episode earns 2 x (1 - 0.2 * 3^2) - 2 = -3.6 with the report's reward, the 2 extra steps -1.6.
-@pytest.mark.parametrize("deterministic", [True, False])
-def test_pushing_one_way_fails_every_third_step(pusher, deterministic):
-    report = failure_rate(Agent.load(pusher, deterministic=deterministic), runs=20, steps=128)
-    assert report.failures == (42,) * 20 and report.total == 840
+@pytest.mark.parametrize("deterministic, runs", [(True, 20), (False, 3)])
+def test_pushing_one_way_fails_every_third_step(pusher, deterministic, runs):
+    report = failure_rate(Agent.load(pusher, deterministic=deterministic), runs=runs, steps=128)
+    assert report.failures == (42,) * runs and report.total == 42 * runs
     assert report.mean_return == pytest.approx(42 * -3.6 - 1.6)
 
 

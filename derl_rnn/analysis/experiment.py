@@ -13,10 +13,12 @@ import csv
 import os
 from typing import Mapping, Sequence, TypeVar
 
-from derl_rnn.analysis.failures import FailureReport
+from derl_rnn.analysis.agent import Agent
+from derl_rnn.analysis.failures import FailureReport, failure_rate
 from derl_rnn.analysis.sweep import RunSpec, launch
 
 T = TypeVar("T")
+K = TypeVar("K")
 
 # The report's PPO settings on the MuJoCo cart-pole (DESIGN.md); the rest are derl_rnn's PPO defaults
 # (2048-step rollouts, 10 epochs x 32 minibatches, clip 0.2, Adam eps 1e-5, lr annealed to 0).
@@ -74,7 +76,7 @@ def _succeeded(statuses: dict[str, int]) -> list[str]:
 
 
 def train_groups(args: argparse.Namespace, root: str,
-                 specs: Mapping[str, Sequence[RunSpec]]) -> dict[str, list[str]]:
+                 specs: Mapping[K, Sequence[RunSpec]]) -> dict[K, list[str]]:
     """Launch every run of every group (label -> runs, e.g. the seeds of one setting) ->
     label -> folders of the runs that trained to the end."""
     statuses = launch([spec for group in specs.values() for spec in group], root, args.workers)
@@ -84,8 +86,6 @@ def train_groups(args: argparse.Namespace, root: str,
 
 def evaluate_runs(run_dirs: Sequence[str], runs: int, steps: int) -> list[FailureReport]:
     """The failure protocol on each run, deterministic actions."""
-    from derl_rnn.analysis.agent import Agent
-    from derl_rnn.analysis.failures import failure_rate
     return [failure_rate(Agent.load(d), runs, steps) for d in run_dirs]
 
 
