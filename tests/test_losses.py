@@ -49,3 +49,18 @@ def test_reinforce_loss_matches_hand_computation():
     pg = -(logp[REAL] * ret[REAL]).mean()
     np.testing.assert_allclose(float(stats["policy_loss"]), pg, rtol=1e-6)
     np.testing.assert_allclose(float(loss), pg - 0.01 * ent[REAL].mean(), rtol=1e-6)
+
+
+def test_minibatches_cover_every_sequence_once_per_epoch_with_padding_spread_thin():
+    from derl_rnn.algs.ppo import minibatch_indices, round_up
+    assert [round_up(n) for n in (8, 15, 17, 33, 64, 65, 1000)] == [8, 15, 18, 36, 64, 72, 1024]
+    rng = np.random.default_rng(0)
+    for n, m in [(2048, 32), (343, 32), (70, 4), (5, 8)]:
+        idx = minibatch_indices(n, m, 3, rng)
+        assert idx.shape[0] == 3 * m
+        for epoch in idx.reshape(3, -1):
+            real = epoch[epoch < n]
+            assert sorted(real) == list(range(n))  # whole sequences, each exactly once
+        fill = (idx == n).sum(1)
+        assert fill.max() <= max(1, -(-fill.sum() // (3 * m)))  # the fill is spread evenly
+    assert (minibatch_indices(2048, 32, 1, rng) < 2048).all()  # the default rollout needs none

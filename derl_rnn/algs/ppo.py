@@ -1,7 +1,11 @@
 """PPO-Clip over masked sequences: clipped surrogate and value loss, entropy bonus, GAE.
 
-The whole update (epochs x minibatches) is one compiled call: shuffling whole
-sequences happens in numpy, the loop over minibatches runs inside the graph.
+The whole update (epochs x minibatches) is one XLA-compiled call: shuffling whole
+sequences happens in numpy, the loop over minibatches runs inside the graph. XLA
+needs fixed shapes, so the minibatch size is rounded up to 4 significant bits and
+filled with an all-padding sequence, spread over the minibatches (at most 1/8 of
+each, never a whole one): a rollout with a few more or fewer sequences reuses the
+compiled update instead of compiling a new one.
 """
 from __future__ import annotations
 
@@ -39,6 +43,22 @@ def ppo_loss(logp, entropy, values, batch, clip: float, vf_coef: float, ent_coef
     return policy_loss + vf_coef * value_loss - ent_coef * ent, stats
 
 
+def round_up(n: int, bits: int = 4) -> int:
+    """Round up to ``bits`` significant bits (at most 1/8 more): few distinct shapes, little padding."""
+    shift = max(0, n.bit_length() - bits)
+    return -(-n >> shift) << shift
+
+
+def minibatch_indices(n: int, minibatches: int, epochs: int, rng: np.random.Generator) -> np.ndarray:
+    """(epochs * minibatches, size) sequence indices: each epoch a fresh shuffle of whole sequences,
+    filled up with index ``n`` (the padding sequence); minibatch k takes every minibatches-th
+    entry of the shuffle, so the fill at its end is spread over the minibatches."""
+    size = round_up(-(-n // minibatches))
+    fill = np.full(size * minibatches - n, n)
+    return np.concatenate([np.concatenate([rng.permutation(n), fill]).reshape(size, minibatches).T
+                           for _ in range(epochs)]).astype(np.int32)
+
+
 class PPO:
     collects_episodes = False
 
@@ -66,9 +86,9 @@ class PPO:
             self.optimizer.learning_rate = c.lr * (1.0 - progress)
         if self._train is None:
             self._train = self._compile(batch)
-        n = len(batch["mask"])
-        perms = np.stack([rng.permutation(n) for _ in range(c.epochs)]).astype(np.int32)
-        values = self._train(batch, perms).numpy()
+        perms = minibatch_indices(len(batch["mask"]), c.minibatches, c.epochs, rng)
+        padded = {k: np.concatenate([v, np.zeros_like(v[:1])]) for k, v in batch.items()}
+        values = self._train(padded, perms).numpy()
         metrics = dict(zip(METRICS, map(float, values)))
         check_finite(metrics, "the PPO update")
         m = batch["mask"] > 0
@@ -81,9 +101,6 @@ class PPO:
         c, policy, opt = self.cfg, self.policy, self.optimizer
         variables = policy.trainable_variables
 
-        # XLA pays off on the small per-minibatch graph, but recompiles for every new shape:
-        # only with L = 1 is the number of sequences fixed (steps per rollout).
-        @tf.function(jit_compile=c.jit and c.seq_len == 1)
         def step(mb):
             with tf.GradientTape() as tape:
                 loss, stats = ppo_loss(*policy_terms(policy, mb), mb, c.clip, c.vf_coef,
@@ -92,14 +109,15 @@ class PPO:
             opt.apply(grads, variables)
             return tf.stack([stats[name] for name in METRICS[:-1]] + [norm])
 
-        @tf.function(input_signature=[batch_signature(batch), tf.TensorSpec((None, None), tf.int32)])
+        @tf.function(input_signature=[batch_signature(batch), tf.TensorSpec((None, None), tf.int32)],
+                     jit_compile=c.jit)
         def train(batch, perms):
-            n = tf.shape(perms)[1]
             total = tf.zeros(len(METRICS))
-            for e in tf.range(c.epochs):
-                for k in tf.range(c.minibatches):
-                    ids = perms[e, k * n // c.minibatches:(k + 1) * n // c.minibatches]
-                    total += step({key: tf.gather(v, ids) for key, v in batch.items()})
+            for i in tf.range(tf.shape(perms)[0]):
+                mb = {key: tf.gather(v, perms[i]) for key, v in batch.items()}
+                # a minibatch of padding alone (fewer sequences than minibatches) must not step Adam
+                total += tf.cond(tf.reduce_sum(mb["mask"]) > 0, lambda: step(mb),
+                                 lambda: tf.zeros(len(METRICS)))
             return total / float(c.epochs * c.minibatches)
 
         return train
