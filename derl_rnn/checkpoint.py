@@ -48,6 +48,12 @@ def load(run_dir: str, policy, optimizer=None) -> tuple[dict, dict[str, dict]]:
     return json.loads(str(data["info"])), groups
 
 
+def read_info(run_dir: str) -> dict:
+    """The last checkpoint's counters (step, update, ...), without building a policy."""
+    with np.load(os.path.join(run_dir, CHECKPOINT)) as f:
+        return json.loads(str(f["info"]))
+
+
 def is_run(run_dir: str) -> bool:
     return all(os.path.isfile(os.path.join(run_dir, f)) for f in (CONFIG, CHECKPOINT))
 

@@ -5,19 +5,21 @@ import os
 
 import numpy as np
 
-from derl_rnn.analysis.sweep import RunSpec, last_step, launch, plan
+from derl_rnn import checkpoint
+from derl_rnn.analysis.sweep import RunSpec, launch, plan
 
 FLAGS = ("--alg", "reinforce", "--env", "Acrobot-v1", "--units", "4", "--total-steps")
 
 
-def fake_run(root, name, saved_total, progress_steps, checkpoint=True):
-    """A run folder as the trainer leaves it (only what the launcher reads)."""
+def fake_run(root, name, saved_total, progress_steps, saved_step=None):
+    """A run folder as the trainer leaves it (only what the launcher reads); no checkpoint
+    when ``saved_step`` is None."""
     run_dir = os.path.join(root, name)
     os.makedirs(run_dir)
     with open(os.path.join(run_dir, "config.json"), "w") as f:
         json.dump({"total_steps": saved_total}, f)
-    if checkpoint:
-        np.savez(os.path.join(run_dir, "checkpoint.npz"), x=np.zeros(1))
+    if saved_step is not None:
+        np.savez(os.path.join(run_dir, "checkpoint.npz"), info=np.array(json.dumps({"step": saved_step})))
     with open(os.path.join(run_dir, "progress.csv"), "w") as f:
         f.write("step,update\n" + "".join(f"{s},{i}\n" for i, s in enumerate(progress_steps)))
     return run_dir
@@ -26,12 +28,15 @@ def fake_run(root, name, saved_total, progress_steps, checkpoint=True):
 def test_plan_for_each_state_of_a_run_folder(tmp_path):
     root = str(tmp_path)
     spec = lambda name, total: RunSpec(name, FLAGS + (str(total),))  # noqa: E731
-    fake_run(root, "finished", 1000, [500, 1000])
+    fake_run(root, "finished", 1000, [500, 1000], saved_step=1000)
     assert plan(spec("finished", 1000), root) is None
-    interrupted = fake_run(root, "interrupted", 1000, [500])
+    interrupted = fake_run(root, "interrupted", 1000, [500], saved_step=500)
     assert plan(spec("interrupted", 1000), root) == ["--resume", interrupted]
+    # killed after logging the last update but before checkpointing it: not finished
+    late = fake_run(root, "late", 1000, [500, 1000], saved_step=500)
+    assert plan(spec("late", 1000), root) == ["--resume", late]
     assert plan(spec("finished", 2000), root) == ["--resume", os.path.join(root, "finished"), "--total-steps", "2000"]
-    empty = fake_run(root, "empty", 1000, [], checkpoint=False)
+    empty = fake_run(root, "empty", 1000, [])
     assert plan(spec("empty", 1000), root) == [*FLAGS, "1000", "--logdir", root, "--run-name", "empty"]
     assert not os.path.exists(empty)
     assert plan(spec("new", 1000), root)[-1] == "new"
@@ -55,4 +60,4 @@ def test_tiny_experiment_then_relaunch_skips_then_resumes(tmp_path, capsys):
     # a resumed run keeps its saved config: only the new total matters
     assert launch([RunSpec("gru-s0", ("--alg", "reinforce", "--total-steps", "1500"))], root) == {"gru-s0": 0}
     assert "resumed, exit 0" in capsys.readouterr().out
-    assert last_step(run_dir) == 1500
+    assert checkpoint.read_info(run_dir)["step"] == 1500

@@ -4,7 +4,7 @@ Each run is ``python -m derl_rnn.run FLAGS --logdir ROOT --run-name NAME`` in it
 process (TensorFlow keeps per-process state, and a crash stays in its run), with
 its output in ``ROOT/NAME.log``. Launching the same sweep again is always safe:
 
-- a finished run (progress.csv's last step has reached the requested total) is skipped;
+- a finished run (its checkpoint's step has reached the requested total) is skipped;
 - an interrupted one (config and checkpoint, short of the total) continues with
   ``--resume``, with ``--total-steps`` when the sweep now asks for more;
 - a folder killed before its first checkpoint holds nothing to keep and starts over.
@@ -12,7 +12,6 @@ its output in ``ROOT/NAME.log``. Launching the same sweep again is always safe:
 from __future__ import annotations
 
 import concurrent.futures
-import csv
 import dataclasses
 import os
 import shutil
@@ -21,7 +20,6 @@ import sys
 import time
 
 from derl_rnn import checkpoint
-from derl_rnn.logger import PROGRESS
 from derl_rnn.run import parse
 
 
@@ -38,22 +36,12 @@ class RunSpec:
         return parse(list(self.flags))[0].total_steps
 
 
-def last_step(run_dir: str) -> int:
-    """The step of progress.csv's last row (0 if none)."""
-    path = os.path.join(run_dir, PROGRESS)
-    if not os.path.isfile(path):
-        return 0
-    with open(path) as f:
-        rows = list(csv.DictReader(f))
-    return int(rows[-1]["step"]) if rows else 0
-
-
 def plan(spec: RunSpec, root: str) -> list[str] | None:
     """The ``derl_rnn.run`` arguments that bring ``spec`` to its total, or None when it is finished."""
     run_dir = os.path.join(root, spec.name)
     total = spec.total_steps
     if checkpoint.is_run(run_dir):
-        if last_step(run_dir) >= total:
+        if checkpoint.read_info(run_dir)["step"] >= total:  # the checkpoint, not the log, says done
             return None
         more = [] if checkpoint.read_config(run_dir).total_steps >= total else ["--total-steps", str(total)]
         return ["--resume", run_dir, *more]
