@@ -13,7 +13,7 @@ import time
 from types import SimpleNamespace
 
 COMMON = dict(
-    policy="mlp", critic="same", units=0, env="InvertedPendulum-v5", num_envs=16, total_steps=150_000,
+    policy="mlp", critic="same", units=64, env="InvertedPendulum-v5", num_envs=16, total_steps=150_000,
     seed=0, logdir="runs", run_name="", resume="", asynchronous=False, save_every=1,
     norm_obs=True, norm_reward=False, mask_obs="", reward="env", control_penalty=0.2,
     solver="rk4", unfolds=6, grad="bptt", rtol=1e-3, atol=1e-3, cell_dt=1.0, jit=True,
@@ -30,10 +30,13 @@ DEFAULTS = {
                       save_every=10),
 }
 ALGS = tuple(DEFAULTS)
-UNITS = {"mlp": 64, "gru": 64, "lstm": 64}  # units=0 means: this table, else 16 (ODE cells)
+# Per-policy changes to an algorithm's table, for flags not given. The ODE cells: the report's 16
+# neurons; at PPO's 3e-4 a 16-unit LTC reached a mean length of 414 in 100k steps, at 1e-3 950 by 61k.
+ODE_CELLS = ("ltc", "ltc_tanh", "ctrnn", "node", "rnnode")
+POLICY_DEFAULTS = {"ppo": {kind: dict(units=16, lr=1e-3) for kind in ODE_CELLS}, "reinforce": {}}
 HELP = {
     "policy": "actor network: mlp or a cell kind", "critic": "same | none | a policy kind",
-    "units": "width; 0 = per policy (mlp/gru/lstm 64, ODE cells 16)",
+    "units": "width (MLP: 2 layers of it)",
     "env": "gymnasium id, or 'module:EnvName-v0'", "num_envs": "parallel envs in the vector env",
     "total_steps": "env steps to train for", "logdir": "parent folder of run folders",
     "run_name": "run folder name ('' = env-alg-policy-seed-time)", "resume": "RUN_DIR to continue",
@@ -44,10 +47,10 @@ HELP = {
     "over chunks", "cell_dt": "env-step length the ODE cells integrate over",
     "jit": "XLA-compile the act step (and the PPO minibatch step when L = 1)",
 }
-POSITIVE = ("num_envs", "total_steps", "save_every", "steps_per_env", "seq_len", "unfolds", "epochs",
+POSITIVE = ("units", "num_envs", "total_steps", "save_every", "steps_per_env", "seq_len", "unfolds", "epochs",
             "minibatches", "lr", "rtol", "atol", "cell_dt", "clip", "clip_norm", "max_grad_norm",
             "lr_decay_every", "adam_eps")
-NON_NEGATIVE = ("units", "control_penalty", "ent_coef", "vf_coef", "gamma", "gae_lambda", "lr_decay")
+NON_NEGATIVE = ("control_penalty", "ent_coef", "vf_coef", "gamma", "gae_lambda", "lr_decay")
 
 
 def str2bool(text: str) -> bool:
@@ -63,12 +66,14 @@ class Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-def build_parser(alg: str, suppress: bool = False) -> Parser:
+def build_parser(alg: str, policy: str | None = None, suppress: bool = False) -> Parser:
     p = Parser(prog="python -m derl_rnn.run", description=__doc__.split("\n")[0],
                formatter_class=argparse.ArgumentDefaultsHelpFormatter,
                argument_default=argparse.SUPPRESS if suppress else None)
     p.add_argument("--alg", choices=ALGS, **({} if suppress else {"default": alg}))
-    for key, default in DEFAULTS[alg].items():
+    defaults = dict(DEFAULTS[alg])
+    defaults.update(POLICY_DEFAULTS[alg].get(policy or defaults["policy"], {}))
+    for key, default in defaults.items():
         kind = str2bool if isinstance(default, bool) else type(default)
         kw = {} if suppress else {"default": default}
         p.add_argument("--" + key.replace("_", "-"), type=kind, help=HELP.get(key, " "), **kw)
@@ -79,11 +84,13 @@ def parse(argv: list[str]) -> tuple[SimpleNamespace, set[str]]:
     """-> (config, names of the flags given explicitly)."""
     pre = Parser(add_help=False)
     pre.add_argument("--alg", default="ppo")
-    alg = pre.parse_known_args(argv)[0].alg
+    pre.add_argument("--policy")
+    known = pre.parse_known_args(argv)[0]
+    alg, policy = known.alg, known.policy
     if alg not in ALGS:
         build_parser("ppo").error(f"--alg {alg!r} is unknown; choose from {', '.join(ALGS)}")
-    cfg = build_parser(alg).parse_args(argv)
-    given = set(vars(build_parser(alg, suppress=True).parse_args(argv)))
+    cfg = build_parser(alg, policy).parse_args(argv)
+    given = set(vars(build_parser(alg, policy, suppress=True).parse_args(argv)))
     return SimpleNamespace(**vars(cfg)), given
 
 
@@ -105,8 +112,6 @@ def validate(cfg: SimpleNamespace) -> None:
         raise ValueError("--critic none is not allowed with --alg ppo (PPO needs a value function)")
     if cfg.reward not in REWARDS:
         raise ValueError(f"--reward {cfg.reward!r} is unknown; choose from {', '.join(REWARDS)}")
-    if cfg.units == 0:
-        cfg.units = UNITS.get(cfg.policy, 16)
 
 
 def make_run_dir(cfg: SimpleNamespace) -> str:

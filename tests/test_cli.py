@@ -17,6 +17,14 @@ def test_boolean_flags_parse_false_as_false():
     assert parse(["--norm-obs", "True"])[0].norm_obs is True
 
 
+def test_ode_cells_get_their_own_ppo_defaults_unless_given():
+    cfg = parse(["--policy", "ltc"])[0]
+    assert (cfg.units, cfg.lr) == (16, 1e-3)
+    cfg = parse(["--policy", "ltc", "--lr", "0.0002", "--units", "5"])[0]
+    assert (cfg.units, cfg.lr) == (5, 2e-4)
+    assert (parse(["--policy", "gru"])[0].units, parse(["--policy", "gru"])[0].lr) == (64, 3e-4)
+
+
 def test_each_algorithm_has_its_own_defaults():
     assert parse([])[0].env == "InvertedPendulum-v5"
     cfg = parse(["--alg", "reinforce"])[0]
@@ -30,6 +38,7 @@ def test_each_algorithm_has_its_own_defaults():
     (["--env", "NoSuchEnv-v9"], "'NoSuchEnv-v9'"),
     (["--env", "tests.toy_envs:CountdownMulti-v0"], "MultiDiscrete"),
     (["--num-envs", "0"], "--num-envs must be > 0, got 0"),
+    (["--units", "0"], "--units must be > 0, got 0"),
     (["--total-steps", "-5"], "--total-steps must be > 0"),
     (["--lr", "abc"], "'abc'"),
     (["--norm-obs", "maybe"], "'maybe'"),
