@@ -38,47 +38,52 @@ def build(kind: str, solver: str, grad: str, unfolds: int = 6):
     return keras.layers.RNN(make_cell(kind, UNITS, solver=solver, grad=grad, unfolds=unfolds))
 
 
-def grad_step(rnn):
+def grad_step(layer, *state):
+    """Loss gradient of ``layer`` (an RNN over a sequence, or a cell's single step from ``state``)."""
     import tensorflow as tf
 
-    def step(seq):
+    def step(x):
         with tf.GradientTape() as tape:
-            loss = tf.reduce_sum(tf.square(rnn(seq)))
-        return tape.gradient(loss, rnn.trainable_variables)
+            out = layer(x, *state)
+            loss = tf.reduce_sum(tf.square(out[0] if state else out))
+        return tape.gradient(loss, layer.trainable_variables)
 
     return step
 
 
-def median_ms(fn, arg, repeats: int) -> float:
-    fn(arg)  # trace / compile
-    fn(arg)
-    times = []
+def paired_medians(a: tuple, b: tuple, repeats: int) -> tuple[float, float]:
+    """Median ms of calls ``fn(arg)`` for a and b, alternated so that load on a shared machine hits both alike."""
+    for fn, arg in (a, b):
+        fn(arg)  # trace / compile
+        fn(arg)
+    times: tuple[list, list] = ([], [])
     for _ in range(repeats):
-        start = time.perf_counter()
-        out = fn(arg)
-        (out[0] if isinstance(out, list) else out).numpy()
-        times.append(time.perf_counter() - start)
-    return 1e3 * statistics.median(times)
+        for (fn, arg), out in zip((a, b), times):
+            start = time.perf_counter()
+            result = fn(arg)
+            (result[0] if isinstance(result, list) else result).numpy()
+            out.append(time.perf_counter() - start)
+    return 1e3 * statistics.median(times[0]), 1e3 * statistics.median(times[1])
 
 
-def time_config(kind: str, solver: str, grad: str, repeats: int) -> dict:
+def benchmarks(kind: str, solver: str, grad: str) -> dict:
+    """Name -> (compiled fn, argument), or None where XLA cannot build it."""
     import tensorflow as tf
 
     rnn = build(kind, solver, grad)
     seq = tf.random.normal((BATCH, SEQ, N_IN))
-    obs, state = tf.random.normal((ENVS, N_IN)), [tf.zeros((ENVS, UNITS))]
     rnn(seq)  # build
-    row = {}
-    for jit in (False, True):
-        tag = "xla" if jit else "graph"
-        row[f"fwd {tag}"] = median_ms(tf.function(rnn, jit_compile=jit), seq, repeats)
-        # what a policy's act does: one step of the cell itself, no RNN loop
-        row[f"act {tag}"] = median_ms(tf.function(lambda x: rnn.cell(x, state)[0], jit_compile=jit), obs, repeats)
-        if jit and (solver, grad) == ("dopri", "bptt"):
-            row[f"fwd+bwd {tag}"] = float("nan")  # XLA cannot compile TFP's unbounded loop's gradient
-        else:
-            row[f"fwd+bwd {tag}"] = median_ms(tf.function(grad_step(rnn), jit_compile=jit), seq, repeats)
-    return row
+    cell, zeros = rnn.cell, lambda n: [tf.zeros((n, UNITS))]
+    no_xla_grad = kind != "gru" and not rnn.cell.options.xla_differentiable  # dopri + bptt
+    out = {}
+    for jit, tag in ((False, "graph"), (True, "xla")):
+        compiled = lambda fn: tf.function(fn, jit_compile=jit)
+        out[f"{tag} fwd"] = compiled(rnn), seq
+        out[f"{tag} fwd+bwd"] = None if jit and no_xla_grad else (compiled(grad_step(rnn)), seq)
+        # the policy's L = 1 update and act: one step of the cell itself, no RNN loop
+        out[f"{tag} upd 64x1"] = None if jit and no_xla_grad else (compiled(grad_step(cell, zeros(BATCH))), seq[:, 0])
+        out[f"{tag} act 16x1"] = compiled(lambda x: cell(x, zeros(ENVS))[0]), seq[:ENVS, 0]
+    return out
 
 
 def memory_child(kind: str, solver: str, grad: str, unfolds: int) -> None:
@@ -116,20 +121,25 @@ def main() -> None:
         return memory_child(kind, solver, grad, int(unfolds))
     repeats = args.repeats or (7 if args.quick else 20)
 
-    configs = [("gru", "-", "-"), ("ltc", "rk4", "bptt"), ("ltc", "semi_implicit", "bptt"),
+    configs = [("gru", "rk4", "bptt"), ("ltc", "rk4", "bptt"), ("ltc", "semi_implicit", "bptt"),
                ("ltc", "euler", "bptt"), ("ltc", "rk4", "adjoint"), ("ltc", "dopri", "adjoint")]
     if not args.quick:
         configs += [("ltc", "dopri", "bptt")] + [
             (kind, solver, "bptt") for kind in ("ctrnn", "node", "rnnode") for solver in ("euler", "rk4", "dopri")]
-    print(f"batch {BATCH} x seq {SEQ}, {UNITS} units, {N_IN} inputs; act = {ENVS} envs x 1 step; "
-          f"6 unfolds; dopri rtol=atol=1e-3; median of {repeats} calls, ms (ratio to gru)")
-    rows = {}
+    print(f"fwd, fwd+bwd: RNN over batch {BATCH} x seq {SEQ}; upd: fwd+bwd of one cell step, batch {BATCH}; "
+          f"act: one step, {ENVS} envs. {UNITS} units, {N_IN} inputs, 6 unfolds, dopri rtol=atol=1e-3.\n"
+          f"Median of {repeats} calls in ms, (ratio to a GRUCell timed alternately); 'xla' = jit_compile=True.")
+    gru = benchmarks("gru", "rk4", "bptt")
+    print(f"{'cell':6s} {'solver':13s} {'grad':7s}" + "".join(f"{name:>17s}" for name in gru))
     for kind, solver, grad in configs:
-        rows[(kind, solver, grad)] = time_config(kind, "rk4" if kind == "gru" else solver,
-                                                 "bptt" if kind == "gru" else grad, repeats)
-        ref, row = rows[configs[0]], rows[(kind, solver, grad)]
-        cells = "  ".join(f"{name} {row[name]:7.2f} ({row[name] / ref[name]:4.1f}x)" for name in row)
-        print(f"{kind:7s} {solver:13s} {grad:7s}  {cells}", flush=True)
+        figures = []
+        for name, bench in benchmarks(kind, solver, grad).items():
+            if bench is None:
+                figures.append(f"{'n/a':>17s}")
+                continue
+            ms, ref = paired_medians(bench, gru[name], repeats)
+            figures.append(f"{ms:9.2f} ({ms / ref:4.1f}x)")
+        print(f"{kind:6s} {solver:13s} {grad:7s}" + "".join(figures), flush=True)
 
     print("\npeak extra memory of one gradient step (ltc, rk4), MiB, from the allocator's stats:")
     for grad in ("bptt", "adjoint"):

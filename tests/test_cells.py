@@ -207,7 +207,9 @@ def test_rnn_in_tf_function_and_jit(kind, solver, grad, jit):
     dopri+bptt (TFP's adaptive loop has no maximum_iterations), so it is not listed.
     """
     cell = build_cell(kind, dtype="float32", solver=solver, grad=grad)
+    assert cell.options.xla_differentiable == ((solver, grad) != ("dopri", "bptt"))
     seq, x0 = data(dtype=np.float32)
+    seq = seq[:, :1] if solver == "dopri" else seq  # TFP's loop is slow to trace and to run eagerly
     eager = loss_and_grads(cell, seq, x0)[1]
     graph = tf.function(loss_and_grads, jit_compile=jit)(cell, seq, x0)[1]
     assert relative_error(graph, eager) < 1e-5

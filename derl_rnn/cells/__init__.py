@@ -9,8 +9,14 @@ The continuous-time cells (ltc, ctrnn, node, rnnode) integrate their ODE over
 one env step of length ``dt`` with ``solver`` (euler, rk4, semi_implicit [ltc
 only], dopri), ``unfolds`` sub-steps (dopri: its first step is dt/unfolds),
 gradients by ``grad`` (bptt or adjoint) and, for dopri, tolerances rtol/atol.
-The defaults (rk4, 6 unfolds, bptt) are accurate to about 1e-4 per env step for
-these cells at dt=1 and several times cheaper to train than dopri; see ode.py.
+Defaults: rk4, 6 unfolds, bptt, dt=1. At the initial weights rk4 x6 is within
+about 1e-4 (from a zero state) to 1e-3 (from an N(0, 1) state) of the exact flow
+per env step, its bptt gradient is exact for that map, and a 16-unit LTC policy
+trains at about half a GRU policy's steps/s; the adjoint (O(1) memory in
+unfolds) matches bptt to ~1e-5 with rk4 but is slower, and dopri costs 2-4x rk4.
+euler and semi_implicit are 2-3x cheaper than rk4 but first order. Under
+jit_compile=True every combination compiles except the backward pass of
+dopri + bptt (``OdeOptions.xla_differentiable``).
 """
 import keras
 

@@ -35,7 +35,7 @@ class LTCCell(CTRNNCell):
     def dynamics(self, x: tf.Tensor, u: tf.Tensor, params: Params) -> tf.Tensor:
         w_rec, inv_tau, reversal = params
         f = tf.tanh(self.synapse(x, u, w_rec))
-        return -x * inv_tau + f * (reversal - x)
+        return f * reversal - x * (inv_tau + f)  # = -x/tau + f (A - x), one op fewer
 
     def semi_implicit_step(self, x: tf.Tensor, u: tf.Tensor, params: Params, h: float) -> tf.Tensor:
         w_rec, inv_tau, reversal = params

@@ -2,10 +2,8 @@
 
 A cell's state obeys dx/dt = f(x, u, params) over one environment step of length
 ``dt``, where u is the input's drive (e.g. W_in I + b), held fixed over the step
-and computed once per env step by the cell, outside the solver. That matters for
-memory as much as for speed: a graph executor runs every input-only op as soon as
-it can, so computing W_in I inside f would hold one copy per solver stage alive.
-This module integrates f over the step:
+and computed once per env step by the cell, outside the solver (one matmul per
+env step instead of one per solver stage). This module integrates f over the step:
 
 - ``euler`` / ``rk4``: ``unfolds`` fixed sub-steps of size dt/unfolds;
 - ``semi_implicit``: the fused LTC step x <- (x + h f A) / (1 + h (1/tau + f))
@@ -21,7 +19,8 @@ Gradients (``grad``):
   For euler/rk4 it is the hand-written ``_adjoint_solve`` below: it integrates
   the augmented system (x, a, dL/du, dL/dparams) backwards over the step with the
   same stepper, starting from the stored state at the end of the env step (each
-  env step is its own checkpoint). For dopri it is TFP's own adjoint.
+  env step is its own checkpoint), one sub-step at a time (see ``_run``). For
+  dopri it is TFP's own adjoint.
 
 The weights go in as explicit tensors (``params``), never captured by closure:
 inside ``keras.layers.RNN`` under ``tf.function`` a custom gradient that closes
@@ -31,6 +30,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import numbers
 from typing import Callable, Optional, Sequence
 
 import keras
@@ -63,20 +63,21 @@ class OdeOptions:
     def __post_init__(self) -> None:
         if self.solver not in SOLVERS:
             raise ValueError(f"unknown solver {self.solver!r}; choose from {', '.join(SOLVERS)}")
-        if isinstance(self.unfolds, bool) or not isinstance(self.unfolds, int) or self.unfolds < 1:
+        if isinstance(self.unfolds, bool) or not isinstance(self.unfolds, numbers.Integral) or self.unfolds < 1:
             raise ValueError(f"unfolds must be an int >= 1, got {self.unfolds!r}")
         if self.grad not in GRADS:
             raise ValueError(f"unknown grad {self.grad!r}; choose from {', '.join(GRADS)}")
         for name in ("rtol", "atol", "dt"):
             value = getattr(self, name)
-            if not isinstance(value, (int, float)) or isinstance(value, bool) or not value > 0:
+            if not isinstance(value, numbers.Real) or isinstance(value, bool) or not value > 0:
                 raise ValueError(f"{name} must be a number > 0, got {value!r}")
         if self.solver == "semi_implicit" and self.grad == "adjoint":
             raise ValueError(
                 "grad 'adjoint' needs solver euler, rk4 or dopri; "
                 "'semi_implicit' is not the flow of an ODE, so it has no continuous adjoint"
             )
-
+        for name, kind in (("unfolds", int), ("rtol", float), ("atol", float), ("dt", float)):
+            object.__setattr__(self, name, kind(getattr(self, name)))  # numpy scalars -> JSON-able config
 
     @property
     def xla_differentiable(self) -> bool:
@@ -98,7 +99,7 @@ def _rk4(deriv: _Deriv, s: list, h: float) -> list:
     k2 = deriv(_axpy(s, h / 2, k1))
     k3 = deriv(_axpy(s, h / 2, k2))
     k4 = deriv(_axpy(s, h, k3))
-    return [si + (h / 6) * (a + 2 * b + 2 * c + d) for si, a, b, c, d in zip(s, k1, k2, k3, k4)]
+    return [si + (h / 6) * (a + d) + (h / 3) * (b + c) for si, a, b, c, d in zip(s, k1, k2, k3, k4)]
 
 
 _STEPPERS = {"euler": _euler, "rk4": _rk4}
@@ -228,14 +229,12 @@ class OdeCell(keras.layers.Layer):
         **kwargs,
     ) -> None:
         super().__init__(**kwargs)
-        if isinstance(units, bool) or not isinstance(units, int) or units < 1:
+        if isinstance(units, bool) or not isinstance(units, numbers.Integral) or units < 1:
             raise ValueError(f"units must be an int >= 1, got {units!r}")
         self.options = OdeOptions(solver, unfolds, grad, rtol, atol, dt)
         if solver == "semi_implicit" and self.semi_implicit_step is None:
             raise ValueError(f"solver 'semi_implicit' is only defined for the LTC cell, not {type(self).__name__}")
-        self.units = units
-        self.state_size = units
-        self.output_size = units
+        self.units = self.state_size = self.output_size = int(units)
 
     def build(self, input_shape) -> None:
         self.w_in = self.add_weight(shape=(input_shape[-1], self.units), initializer="glorot_uniform", name="w_in")
