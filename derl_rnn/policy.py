@@ -88,6 +88,12 @@ class ActorCritic(keras.Model):
         # build every weight now, so optimizers and checkpoints see them all
         self.step(tf.zeros((1, obs_dim)), tf.zeros((1, self.state_size)))
 
+    @property
+    def xla_differentiable(self) -> bool:
+        """False where XLA cannot build the backward pass (dopri + bptt: no iteration bound)."""
+        cells = [e.cell for e in (self.actor, self.critic) if e is not None and e.kind != "mlp"]
+        return all(getattr(getattr(c, "options", None), "xla_differentiable", True) for c in cells)
+
     def initial_state(self, batch: int) -> np.ndarray:
         return np.zeros((batch, self.state_size), np.float32)
 

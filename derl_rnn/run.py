@@ -45,7 +45,7 @@ HELP = {
     "control_penalty": "q of the report's reward 1 - q*u^2", "steps_per_env": "rollout length per env "
     "(reinforce: the cap on one episode)", "seq_len": "L: 1 = inner states as observations, >1 = BPTT "
     "over chunks", "cell_dt": "env-step length the ODE cells integrate over",
-    "jit": "XLA-compile the act step (and the PPO minibatch step when L = 1)",
+    "jit": "XLA-compile the act step and the PPO update (not the update for dopri + bptt)",
 }
 POSITIVE = ("units", "num_envs", "total_steps", "save_every", "steps_per_env", "seq_len", "unfolds", "epochs",
             "minibatches", "lr", "rtol", "atol", "cell_dt", "clip", "clip_norm", "max_grad_norm",

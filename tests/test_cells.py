@@ -12,12 +12,12 @@ import tensorflow as tf
 
 from derl_rnn.cells import CELL_KINDS, make_cell
 
-ODE_KINDS = ("ltc", "ctrnn", "node", "rnnode")
+ODE_KINDS = ("ltc", "ltc_tanh", "ctrnn", "node", "rnnode")
 N_IN, UNITS, BATCH, SEQ = 3, 4, 2, 3
 
 
 def solvers_of(kind):
-    return ("euler", "rk4", "dopri") + (("semi_implicit",) if kind == "ltc" else ())
+    return ("euler", "rk4", "dopri") + (("semi_implicit",) if kind.startswith("ltc") else ())
 
 
 # ---- an independent numpy model of each cell ------------------------------------------------
@@ -32,8 +32,12 @@ def np_flow(kind, w, x, inputs):
         return np.tanh(pre)
     if kind == "ctrnn":
         return -x / softplus(w["tau_raw"]) + np.tanh(pre)
-    f = np.tanh(pre)
+    f = ltc_activation(kind, pre)
     return -x / softplus(w["tau_raw"]) + f * (w["reversal"] - x)
+
+
+def ltc_activation(kind, pre):
+    return np.tanh(pre) if kind == "ltc_tanh" else 1 / (1 + np.exp(-pre))
 
 
 def np_step(kind, w, x, inputs, solver, unfolds, dt=1.0):
@@ -52,7 +56,7 @@ def np_step(kind, w, x, inputs, solver, unfolds, dt=1.0):
             k4 = f(x + h * k3)
             x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         else:
-            g = np.tanh(inputs @ w["w_in"] + x @ w["w_rec"] + w["bias"])
+            g = ltc_activation(kind, inputs @ w["w_in"] + x @ w["w_rec"] + w["bias"])
             x = (x + h * g * w["reversal"]) / (1 + h * (1 / softplus(w["tau_raw"]) + g))
     return x
 

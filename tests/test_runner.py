@@ -90,3 +90,13 @@ def test_training_pass_over_sequences_reproduces_the_rollouts_log_probs_and_valu
     m = batch["mask"] > 0
     np.testing.assert_allclose(logp.numpy()[m], batch["logp"][m], rtol=1e-5, atol=1e-5)
     np.testing.assert_allclose(values.numpy()[m], batch["value"][m], rtol=1e-5, atol=1e-5)
+
+
+def test_dopri_bptt_trains_without_xla_and_everything_else_with_it():
+    t = trainer("--env", "CartPole-v1", "--policy", "ltc", "--units", "3", "--num-envs", "2",
+                "--solver", "dopri", "--critic", "mlp", "--epochs", "1", "--minibatches", "2")
+    assert not t.policy.xla_differentiable
+    t.runner.reset(seed=0)
+    metrics = t.alg.update(t.alg.prepare(t.runner.collect(4)), 0.0, t.rng)
+    assert np.isfinite(metrics["policy_loss"])
+    assert trainer("--policy", "ltc", "--grad", "adjoint", "--solver", "dopri").policy.xla_differentiable

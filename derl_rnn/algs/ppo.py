@@ -110,7 +110,7 @@ class PPO:
             return tf.stack([stats[name] for name in METRICS[:-1]] + [norm])
 
         @tf.function(input_signature=[batch_signature(batch), tf.TensorSpec((None, None), tf.int32)],
-                     jit_compile=c.jit)
+                     jit_compile=c.jit and policy.xla_differentiable)
         def train(batch, perms):
             total = tf.zeros(len(METRICS))
             for i in tf.range(tf.shape(perms)[0]):

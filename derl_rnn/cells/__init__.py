@@ -18,6 +18,8 @@ euler and semi_implicit are 2-3x cheaper than rk4 but first order. Under
 jit_compile=True every combination compiles except the backward pass of
 dopri + bptt (``OdeOptions.xla_differentiable``).
 """
+import functools
+
 import keras
 
 from derl_rnn.cells.ctrnn import CTRNNCell
@@ -25,7 +27,8 @@ from derl_rnn.cells.ltc import LTCCell
 from derl_rnn.cells.node import NeuralODECell, RNNODECell
 from derl_rnn.cells.ode import GRADS, SOLVERS, OdeOptions
 
-ODE_CELLS = {"ltc": LTCCell, "ctrnn": CTRNNCell, "node": NeuralODECell, "rnnode": RNNODECell}
+ODE_CELLS = {"ltc": LTCCell, "ltc_tanh": functools.partial(LTCCell, activation="tanh"), "ctrnn": CTRNNCell,
+             "node": NeuralODECell, "rnnode": RNNODECell}
 CELL_KINDS = ("gru", "lstm") + tuple(ODE_CELLS)
 
 __all__ = ["CELL_KINDS", "GRADS", "SOLVERS", "make_cell", "CTRNNCell", "LTCCell", "NeuralODECell", "RNNODECell"]

@@ -1,13 +1,19 @@
 """Liquid time-constant cell (report section 1.3 and eq. 5, Hasani & Lechner).
 
     dx_i/dt = -x_i / tau_i + f_i (A_i - x_i),
-    f_i = tanh(sum_j W_in_ij I_j + sum_j W_rec_ij x_j + mu_i)
+    f_i = sigma(sum_j W_in_ij I_j + sum_j W_rec_ij x_j + mu_i)
 
 tau_i = softplus(tau_raw_i) > 0, initialised to 1; A_i (the reversal potential,
 "bias" in the report) is free, initialised U(-1, 1); mu is the shared ``bias``
-weight. The effective decay rate is 1/tau_i + f_i: with tanh (the report's
-choice, not the sigmoid of Hasani et al.) it turns negative where f_i < -1/tau_i,
-and there x_i grows; at the initial tau = 1 it is >= 0 everywhere.
+weight. The effective decay rate is 1/tau_i + f_i.
+
+sigma is Hasani et al.'s sigmoid by default (kind "ltc"): f_i in (0, 1), so the
+decay rate stays positive and x_i is pulled towards f A / (1/tau + f), between 0
+and A_i, for any weights. The report's tanh (kind "ltc_tanh") lets the rate turn
+negative where f_i < -1/tau_i, and there x_i grows: measured on InvertedPendulum-v5
+(PPO, 16 units, 100k steps), neurons of the tanh cell ran away to |x| of 5-10 with
+|A| <= 1 and the policy reached a mean episode length of 103, where the sigmoid
+cell reached 414 at the same settings and 1000 at lr 1e-3.
 
 Semi-implicit step (Hasani et al.'s fused solver): x <- (x + h f A) / (1 + h (1/tau + f)).
 Its denominator is >= 1 - h + h/tau > 0 for h <= 1, so it never divides by zero
@@ -20,9 +26,24 @@ from derl_rnn.cells.ctrnn import CTRNNCell
 from derl_rnn.cells.ode import Params
 
 
+ACTIVATIONS = {"sigmoid": tf.sigmoid, "tanh": tf.tanh}
+
+
 @keras.saving.register_keras_serializable(package="derl_rnn")
 class LTCCell(CTRNNCell):
     """LTC neuron layer; the only cell that also has the semi-implicit solver."""
+
+    def __init__(self, units: int, activation: str = "sigmoid", **kwargs) -> None:
+        if activation not in ACTIVATIONS:
+            raise ValueError(f"unknown LTC activation {activation!r}; choose from {', '.join(ACTIVATIONS)}")
+        super().__init__(units, **kwargs)
+        self.activation = activation
+
+    def get_config(self) -> dict:
+        return {**super().get_config(), "activation": self.activation}
+
+    def _f(self, x: tf.Tensor, u: tf.Tensor, w_rec: tf.Tensor) -> tf.Tensor:
+        return ACTIVATIONS[self.activation](self.synapse(x, u, w_rec))
 
     def build(self, input_shape) -> None:
         super().build(input_shape)
@@ -34,10 +55,10 @@ class LTCCell(CTRNNCell):
 
     def dynamics(self, x: tf.Tensor, u: tf.Tensor, params: Params) -> tf.Tensor:
         w_rec, inv_tau, reversal = params
-        f = tf.tanh(self.synapse(x, u, w_rec))
+        f = self._f(x, u, w_rec)
         return f * reversal - x * (inv_tau + f)  # = -x/tau + f (A - x), one op fewer
 
     def semi_implicit_step(self, x: tf.Tensor, u: tf.Tensor, params: Params, h: float) -> tf.Tensor:
         w_rec, inv_tau, reversal = params
-        f = tf.tanh(self.synapse(x, u, w_rec))
+        f = self._f(x, u, w_rec)
         return (x + h * f * reversal) / (1.0 + h * (inv_tau + f))
