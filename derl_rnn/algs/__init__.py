@@ -5,6 +5,7 @@ import numpy as np
 import tensorflow as tf
 
 from derl_rnn import trajectory
+from derl_rnn.policy import ActorCritic
 
 
 def masked_mean(x: tf.Tensor, mask: tf.Tensor) -> tf.Tensor:
@@ -29,7 +30,7 @@ def batch_signature(batch: dict[str, np.ndarray]) -> dict[str, tf.TensorSpec]:
     return {k: tf.TensorSpec((None,) + v.shape[1:], tf.as_dtype(v.dtype)) for k, v in batch.items()}
 
 
-def policy_terms(policy, batch: dict[str, tf.Tensor]) -> tuple[tf.Tensor, tf.Tensor, tf.Tensor]:
+def policy_terms(policy: ActorCritic, batch: dict[str, tf.Tensor]) -> tuple[tf.Tensor, tf.Tensor, tf.Tensor]:
     """Log-prob of the taken actions, entropy and value along every sequence step."""
     params, values = policy.sequences(batch["obs"], batch["state0"])
     dist = policy.dist(params)

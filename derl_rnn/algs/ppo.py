@@ -9,12 +9,15 @@ compiled update instead of compiling a new one.
 """
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import keras
 import numpy as np
 import tensorflow as tf
 
 from derl_rnn import trajectory
 from derl_rnn.algs import batch_signature, check_finite, masked_mean, policy_terms, to_sequences
+from derl_rnn.policy import ActorCritic
 
 METRICS = ("policy_loss", "value_loss", "entropy", "approx_kl", "clip_frac", "grad_norm")
 
@@ -62,7 +65,7 @@ def minibatch_indices(n: int, minibatches: int, epochs: int, rng: np.random.Gene
 class PPO:
     collects_episodes = False
 
-    def __init__(self, policy, cfg):
+    def __init__(self, policy: ActorCritic, cfg: SimpleNamespace):
         self.policy, self.cfg = policy, cfg
         self.optimizer = keras.optimizers.Adam(cfg.lr, epsilon=cfg.adam_eps)
         self.optimizer.build(policy.trainable_variables)

@@ -2,12 +2,15 @@
 standardised within each episode, sequence-masked loss, entropy bonus, per-tensor clipping."""
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import keras
 import numpy as np
 import tensorflow as tf
 
 from derl_rnn import trajectory
 from derl_rnn.algs import batch_signature, check_finite, masked_mean, policy_terms, to_sequences
+from derl_rnn.policy import ActorCritic
 
 METRICS = ("policy_loss", "entropy", "grad_norm")
 
@@ -22,7 +25,7 @@ def reinforce_loss(logp, entropy, batch, ent_coef: float) -> tuple[tf.Tensor, di
 class Reinforce:
     collects_episodes = True
 
-    def __init__(self, policy, cfg):
+    def __init__(self, policy: ActorCritic, cfg: SimpleNamespace):
         self.policy, self.cfg = policy, cfg
         lr = keras.optimizers.schedules.ExponentialDecay(cfg.lr, cfg.lr_decay_every, cfg.lr_decay,
                                                          staircase=True)
