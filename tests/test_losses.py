@@ -53,7 +53,8 @@ def test_reinforce_loss_matches_hand_computation():
 
 def test_minibatches_cover_every_sequence_once_per_epoch_with_padding_spread_thin():
     from derl_rnn.algs.ppo import minibatch_indices, round_up
-    assert [round_up(n) for n in (8, 15, 17, 33, 64, 65, 1000)] == [8, 15, 18, 36, 64, 72, 1024]
+    assert [round_up(n) for n in (3, 8, 9, 15, 17, 33, 64, 65, 1000)] == [4, 8, 12, 16, 20, 40, 64, 80, 1024]
+    assert len({round_up(n) for n in range(8, 12)}) == 2  # L > 1: a drifting count meets few shapes
     rng = np.random.default_rng(0)
     for n, m in [(2048, 32), (343, 32), (70, 4), (5, 8)]:
         idx = minibatch_indices(n, m, 3, rng)

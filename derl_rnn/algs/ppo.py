@@ -2,10 +2,10 @@
 
 The whole update (epochs x minibatches) is one XLA-compiled call: shuffling whole
 sequences happens in numpy, the loop over minibatches runs inside the graph. XLA
-needs fixed shapes, so the minibatch size is rounded up to 4 significant bits and
-filled with an all-padding sequence, spread over the minibatches (at most 1/8 of
-each, never a whole one): a rollout with a few more or fewer sequences reuses the
-compiled update instead of compiling a new one.
+needs fixed shapes, so the minibatch size is rounded up (``round_up``) and filled
+with an all-padding sequence, spread over the minibatches (at most about 1/4 of
+each): a rollout with a few more or fewer sequences reuses the compiled update
+instead of compiling a new one (20 s for a GRU at L = 8, more for the ODE cells).
 """
 from __future__ import annotations
 
@@ -46,10 +46,11 @@ def ppo_loss(logp, entropy, values, batch, clip: float, vf_coef: float, ent_coef
     return policy_loss + vf_coef * value_loss - ent_coef * ent, stats
 
 
-def round_up(n: int, bits: int = 4) -> int:
-    """Round up to ``bits`` significant bits (at most 1/8 more): few distinct shapes, little padding."""
-    shift = max(0, n.bit_length() - bits)
-    return -(-n >> shift) << shift
+def round_up(n: int) -> int:
+    """Round up to 3 significant bits, and to a multiple of 4 at least: at most 1/4 more, and
+    a rollout whose sequence count drifts by a few tens of percent meets only 2-3 shapes."""
+    step = 1 << max(2, n.bit_length() - 3)
+    return -(-n // step) * step
 
 
 def minibatch_indices(n: int, minibatches: int, epochs: int, rng: np.random.Generator) -> np.ndarray:
@@ -89,8 +90,11 @@ class PPO:
             self.optimizer.learning_rate = c.lr * (1.0 - progress)
         if self._train is None:
             self._train = self._compile(batch)
-        perms = minibatch_indices(len(batch["mask"]), c.minibatches, c.epochs, rng)
-        padded = {k: np.concatenate([v, np.zeros_like(v[:1])]) for k, v in batch.items()}
+        n = len(batch["mask"])
+        perms = minibatch_indices(n, c.minibatches, c.epochs, rng)
+        # the batch grows to minibatches x size too: XLA compiles for the shapes of all inputs
+        fill = perms.shape[1] * c.minibatches - n
+        padded = {k: np.concatenate([v, np.zeros((fill,) + v.shape[1:], v.dtype)]) for k, v in batch.items()}
         values = self._train(padded, perms).numpy()
         metrics = dict(zip(METRICS, map(float, values)))
         check_finite(metrics, "the PPO update")
