@@ -13,6 +13,13 @@ def masked_mean(x: tf.Tensor, mask: tf.Tensor) -> tf.Tensor:
     return tf.reduce_sum(x * mask) / tf.maximum(tf.reduce_sum(mask), 1.0)
 
 
+def successors(rollout: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """(done, the value of every step's successor) that both returns estimators start from."""
+    done = rollout["terminated"] | rollout["truncated"]
+    return done, trajectory.next_values(rollout["value"], rollout["last_value"], done,
+                                        rollout["truncated"], rollout["final_value"])
+
+
 def to_sequences(rollout: dict[str, np.ndarray], per_step: dict[str, np.ndarray],
                  seq_len: int) -> dict[str, np.ndarray]:
     """Gather per-step arrays (T, N, ...) into (S, L, ...) sequences with their mask and first state."""

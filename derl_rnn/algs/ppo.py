@@ -16,7 +16,7 @@ import numpy as np
 import tensorflow as tf
 
 from derl_rnn import trajectory
-from derl_rnn.algs import batch_signature, check_finite, masked_mean, policy_terms, to_sequences
+from derl_rnn.algs import batch_signature, check_finite, masked_mean, policy_terms, successors, to_sequences
 from derl_rnn.policy import ActorCritic
 
 METRICS = ("policy_loss", "value_loss", "entropy", "approx_kl", "clip_frac", "grad_norm")
@@ -74,9 +74,7 @@ class PPO:
 
     def prepare(self, rollout: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         c = self.cfg
-        done = rollout["terminated"] | rollout["truncated"]
-        nxt = trajectory.next_values(rollout["value"], rollout["last_value"], done,
-                                     rollout["truncated"], rollout["final_value"])
+        done, nxt = successors(rollout)
         adv, ret = trajectory.gae(rollout["reward"], rollout["value"], nxt,
                                   rollout["terminated"].astype(np.float32), done.astype(np.float32),
                                   c.gamma, c.gae_lambda)

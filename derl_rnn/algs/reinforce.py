@@ -9,7 +9,7 @@ import numpy as np
 import tensorflow as tf
 
 from derl_rnn import trajectory
-from derl_rnn.algs import batch_signature, check_finite, masked_mean, policy_terms, to_sequences
+from derl_rnn.algs import batch_signature, check_finite, masked_mean, policy_terms, successors, to_sequences
 from derl_rnn.policy import ActorCritic
 
 METRICS = ("policy_loss", "entropy", "grad_norm")
@@ -35,9 +35,7 @@ class Reinforce:
 
     def prepare(self, rollout: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         c = self.cfg
-        done = rollout["terminated"] | rollout["truncated"]
-        nxt = trajectory.next_values(rollout["value"], rollout["last_value"], done,
-                                     rollout["truncated"], rollout["final_value"])
+        done, nxt = successors(rollout)
         ret = trajectory.discounted_returns(rollout["reward"], nxt, rollout["terminated"].astype(np.float32),
                                             done, c.gamma)
         ret = trajectory.standardize_per_episode(ret, trajectory.episode_ids(done), rollout["valid"])
