@@ -44,7 +44,8 @@ def plot_activations(agent: Agent, path: str, steps: int = 500, seed: int = 0) -
     image = axes[2].imshow(state.T, aspect="auto", cmap="coolwarm", vmin=-limit, vmax=limit,
                            interpolation="nearest", extent=(-0.5, len(t) - 0.5, state.shape[1] + 0.5, 0.5))
     axes[2].set(ylabel="neuron", xlabel="env step")
-    fig.colorbar(image, ax=axes[2], label="x_i", orientation="horizontal", pad=0.25, fraction=0.08)
+    # beside all three panels, so they keep one time axis
+    fig.colorbar(image, ax=list(axes), label="neuron state x_i", location="right", shrink=0.6, pad=0.01)
     ended = "terminated" if rec["terminated"][-1] else "truncated" if rec["truncated"][-1] else "still running"
     fig.suptitle(f"{agent.cfg.policy} {agent.cfg.units} units: one episode of {len(t)} steps ({ended})")
     return save_figure(fig, path)
