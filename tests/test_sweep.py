@@ -1,5 +1,5 @@
 """The launcher: finished runs are skipped, interrupted ones resumed, empty ones restarted; and an
-experiment's --tiny size runs end to end through it."""
+experiment's --quick size runs end to end through it."""
 import json
 import os
 
@@ -42,22 +42,27 @@ def test_plan_for_each_state_of_a_run_folder(tmp_path):
     assert plan(spec("new", 1000), root)[-1] == "new"
 
 
-def test_tiny_experiment_then_relaunch_skips_then_resumes(tmp_path, capsys):
-    """The blog's experiment at its smoke-test size (one seed, two 500-step episodes, through the
-    launcher); launched again nothing retrains; asked for more steps the run continues."""
+def test_quick_experiment_then_relaunch_skips_then_resumes(tmp_path, capsys):
+    """The blog's experiment at its --quick size (two seeds of 20k steps, two workers, through the
+    launcher); launched again nothing retrains; asked for more steps a run continues."""
     import experiments.acrobot_gru_reinforce as acrobot
     root = str(tmp_path)
-    assert acrobot.main(["--tiny", "--root", root]) == 0
+    assert acrobot.main(["--quick", "--root", root]) == 0
     assert os.path.getsize(os.path.join(root, "episode_length.png")) > 0
     with open(os.path.join(root, "final.csv")) as f:
-        assert f.read().splitlines()[1].startswith("gru-s0,2,")
+        rows = [line.split(",") for line in f.read().splitlines()[1:]]
+    assert [r[0] for r in rows] == ["gru-s0", "gru-s1"]
+    for _, iterations, length in rows:  # Acrobot-v1 ends an episode after 500 steps at most
+        assert int(iterations) >= 40 and 0 < float(length) <= 500
     run_dir = os.path.join(root, "gru-s0")
+    assert checkpoint.read_info(run_dir)["step"] == 20_000
     stamp = os.path.getmtime(os.path.join(run_dir, "checkpoint.npz"))
     capsys.readouterr()
-    assert acrobot.main(["--tiny", "--root", root]) == 0
-    assert "gru-s0: finished, skipped" in capsys.readouterr().out
+    assert acrobot.main(["--quick", "--root", root]) == 0
+    out = capsys.readouterr().out
+    assert "gru-s0: finished, skipped" in out and "gru-s1: finished, skipped" in out
     assert os.path.getmtime(os.path.join(run_dir, "checkpoint.npz")) == stamp
     # a resumed run keeps its saved config: only the new total matters
-    assert launch([RunSpec("gru-s0", ("--alg", "reinforce", "--total-steps", "1500"))], root) == {"gru-s0": 0}
+    assert launch([RunSpec("gru-s0", ("--alg", "reinforce", "--total-steps", "20500"))], root) == {"gru-s0": 0}
     assert "resumed, exit 0" in capsys.readouterr().out
-    assert checkpoint.read_info(run_dir)["step"] == 1500
+    assert checkpoint.read_info(run_dir)["step"] == 20_500
