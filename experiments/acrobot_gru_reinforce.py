@@ -20,7 +20,6 @@ BLOG_CLAIM = 100  # steps per episode after training
 
 def main(argv: list[str] | None = None) -> int:
     p = experiment.parser(__doc__)
-    p.add_argument("--seeds", type=int, default=3)
     args = p.parse_args(argv)
     root = experiment.root(args, __file__)
     steps = experiment.pick(args, full=500_000, quick=20_000, tiny=1_000)

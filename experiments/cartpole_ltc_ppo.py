@@ -22,7 +22,6 @@ from derl_rnn.analysis.curves import first_reach, plot_curves, read_curve
 
 def main(argv: list[str] | None = None) -> int:
     p = experiment.parser(__doc__)
-    p.add_argument("--seeds", type=int, default=3)
     args = p.parse_args(argv)
     root = experiment.root(args, __file__)
     steps = experiment.pick(args, full=400_000, quick=20_000, tiny=512)

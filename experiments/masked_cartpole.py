@@ -21,7 +21,6 @@ POLICIES = {"LTC 16": ("ltc", 16, 8), "GRU 16": ("gru", 16, 8), "MLP 2x64": ("ml
 
 def main(argv: list[str] | None = None) -> int:
     p = experiment.parser(__doc__)
-    p.add_argument("--seeds", type=int, default=3)
     args = p.parse_args(argv)
     root = experiment.root(args, __file__)
     steps = experiment.pick(args, full=400_000, quick=20_000, tiny=256)

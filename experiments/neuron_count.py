@@ -37,7 +37,6 @@ def plot_failures(points: list[tuple[int, int]], path: str, runs: int, steps: in
 
 def main(argv: list[str] | None = None) -> int:
     p = experiment.parser(__doc__)
-    p.add_argument("--seeds", type=int, default=3)
     args = p.parse_args(argv)
     root = experiment.root(args, __file__)
     steps = experiment.pick(args, full=400_000, quick=20_000, tiny=256)

@@ -16,6 +16,7 @@ from typing import Mapping, Sequence, TypeVar
 from derl_rnn.analysis.agent import Agent
 from derl_rnn.analysis.failures import FailureReport, failure_rate
 from derl_rnn.analysis.sweep import RunSpec, launch
+from derl_rnn.run import Parser
 
 T = TypeVar("T")
 K = TypeVar("K")
@@ -30,15 +31,22 @@ TINY_PPO = ("--num-envs", "2", "--steps-per-env", "64", "--epochs", "2", "--mini
 CONVERGED_LENGTH = 950.0  # the mean episode length (of 1000 at most) that counts as solved
 
 
-def parser(doc: str) -> argparse.ArgumentParser:
-    """The shared flags; a script adds its own."""
-    p = argparse.ArgumentParser(description=doc.split("\n")[0],
-                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+def positive_int(text: str) -> int:
+    if not text.isdigit() or int(text) < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number >= 1")
+    return int(text)
+
+
+def parser(doc: str, seeds: bool = True) -> argparse.ArgumentParser:
+    """The shared flags (``--seeds`` where the script trains several seeds); a script adds its own."""
+    p = Parser(description=doc.split("\n")[0], formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     size = p.add_mutually_exclusive_group()
     size.add_argument("--quick", action="store_true", help="a few minutes: fewer runs and steps")
     size.add_argument("--tiny", action="store_true", help="a smoke test of under a minute")
     p.add_argument("--root", default="", help="folder of the runs and figures ('' = runs/<script>[-quick|-tiny])")
-    p.add_argument("--workers", type=int, default=2, help="training processes at a time")
+    p.add_argument("--workers", type=positive_int, default=2, help="training processes at a time")
+    if seeds:
+        p.add_argument("--seeds", type=positive_int, default=3, help="seeds per setting (--quick, --tiny: fewer)")
     return p
 
 
