@@ -128,7 +128,8 @@ def test_curves_from_csv_and_tensorboard_agree(tmp_path):
     (tmp_path / "s1" / "progress.csv").unlink()
     tx, ty = curves.read_curve(runs[1], x="update")
     assert list(tx) == [1, 2, 3, 4] and list(ty) == [200, 300, 400, 500]
-    grid, mean, std = curves.mean_band([curves.read_curve(r) for r in runs], points=4)
+    grid, mean, low, high = curves.mean_band([curves.read_curve(r) for r in runs], points=4)
     np.testing.assert_allclose(mean, grid + 50)
-    np.testing.assert_allclose(std, 50)
+    np.testing.assert_allclose(low, grid)
+    np.testing.assert_allclose(high, grid + 100)
     assert open(curves.plot_curves({"a": runs}, str(tmp_path / "c.png"), threshold=350), "rb").read(4) == PNG

@@ -1,8 +1,9 @@
 """Learning curves over seeds, from progress.csv or, where a run has none, its TensorBoard events.
 
 Runs of one setting are put on a common x grid (linear interpolation, only where
-every seed has data) and drawn as the mean with a band of one standard deviation
-across seeds, so settings compare by their spread and not by one lucky seed.
+every seed has data) and drawn as the mean with a band from the lowest to the highest
+seed, so settings compare by their spread and not by one lucky seed (and the band stays
+within what the runs reached, e.g. never above a 1000-step episode).
 """
 from __future__ import annotations
 
@@ -55,12 +56,12 @@ def _from_tensorboard(tb_dir: str, x: str, y: str) -> tuple[np.ndarray, np.ndarr
 
 
 def mean_band(curves: Sequence[tuple[np.ndarray, np.ndarray]], points: int = 200):
-    """-> (grid, mean, std) over the x range every curve covers."""
+    """-> (grid, mean, lowest, highest across curves) over the x range every curve covers."""
     start = max(c[0][0] for c in curves)
     stop = min(c[0][-1] for c in curves)
     grid = np.linspace(start, stop, points) if stop > start else np.array([start])
     ys = np.stack([np.interp(grid, cx, cy) for cx, cy in curves])
-    return grid, ys.mean(0), ys.std(0)
+    return grid, ys.mean(0), ys.min(0), ys.max(0)
 
 
 def first_reach(x: np.ndarray, y: np.ndarray, threshold: float) -> float | None:
@@ -78,13 +79,13 @@ def plot_curves(groups: Mapping[str, Sequence[str]], path: str, y: str = "episod
         curves = [c for c in (read_curve(d, y, x) for d in run_dirs) if len(c[0])]
         if not curves:
             continue
-        grid, mean, std = mean_band(curves)
+        grid, mean, low, high = mean_band(curves)
         line, = ax.plot(grid, mean, label=f"{label} ({len(curves)} seed{'s' * (len(curves) > 1)})")
-        ax.fill_between(grid, mean - std, mean + std, color=line.get_color(), alpha=0.25, lw=0)
+        ax.fill_between(grid, low, high, color=line.get_color(), alpha=0.25, lw=0)
     if threshold is not None:
         ax.axhline(threshold, color="k", ls=":", lw=1, label=f"{y.replace('_', ' ')} {threshold:g}")
     ax.set(xlabel="env steps" if x == "step" else x.replace("_", " "), ylabel=y.replace("_", " "),
-           title=title or f"{y.replace('_', ' ')}: mean and one std across seeds")
+           title=title or f"{y.replace('_', ' ')}: mean and range across seeds")
     ax.legend(fontsize="small")
     ax.grid(alpha=0.3)
     return save_figure(fig, path)
