@@ -33,7 +33,7 @@ def to_sequences(rollout: dict[str, np.ndarray], per_step: dict[str, np.ndarray]
 
 def batch_signature(batch: dict[str, np.ndarray]) -> dict[str, tf.TensorSpec]:
     """A free number of sequences, so a new rollout never retraces the update; the sequence
-    length stays static, so short sequences can be unrolled."""
+    length stays static, so XLA knows the trip count of the loop over it."""
     return {k: tf.TensorSpec((None,) + v.shape[1:], tf.as_dtype(v.dtype)) for k, v in batch.items()}
 
 
