@@ -125,7 +125,8 @@ class ActorCritic(keras.Model):
         spec = [tf.TensorSpec((None, self.obs_dim), tf.float32),
                 tf.TensorSpec((None, self.state_size), tf.float32)]
 
-        @tf.function(input_signature=spec, jit_compile=jit)
+        # plain Python branching only: no AutoGraph, whose re-parsing warns once per later policy
+        @tf.function(input_signature=spec, jit_compile=jit, autograph=False)
         def act(obs, state):
             params, value, next_state = self.step(obs, state)
             d = self.dist(params)
@@ -140,8 +141,8 @@ class ActorCritic(keras.Model):
     def make_value(self):
         spec = [tf.TensorSpec((None, self.obs_dim), tf.float32),
                 tf.TensorSpec((None, self.state_size), tf.float32)]
-        return tf.function(lambda obs, state: self.step(obs, state)[1], input_signature=spec).get_concrete_function()
-
+        return tf.function(lambda obs, state: self.step(obs, state)[1], input_signature=spec,
+                           autograph=False).get_concrete_function()
 
 
 def build_policy(cfg, observation_space: gym.Space, action_space: gym.Space) -> ActorCritic:
