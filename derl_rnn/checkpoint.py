@@ -9,8 +9,13 @@ from __future__ import annotations
 import json
 import os
 from types import SimpleNamespace
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:  # imported inside load_policy: reading a checkpoint's info needs no TensorFlow
+    from derl_rnn.envs import ObsNormalizer
+    from derl_rnn.policy import ActorCritic
 
 CHECKPOINT = "checkpoint.npz"
 CONFIG = "config.json"
@@ -63,7 +68,7 @@ def read_config(run_dir: str) -> SimpleNamespace:
         return SimpleNamespace(**json.load(f))
 
 
-def load_policy(run_dir: str):
+def load_policy(run_dir: str) -> tuple[ActorCritic, ObsNormalizer, SimpleNamespace]:
     """A saved policy with its normalisation, for evaluation without the trainer:
     returns (policy, obs_normalizer, config)."""
     from derl_rnn.envs import ObsNormalizer, make_env

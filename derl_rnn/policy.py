@@ -103,7 +103,7 @@ class ActorCritic(keras.Model):
             return tfd.Categorical(logits=params)
         return tfd.Independent(tfd.Normal(params, tf.exp(self.log_std)), reinterpreted_batch_ndims=1)
 
-    def step(self, obs: tf.Tensor, state: tf.Tensor):
+    def step(self, obs: tf.Tensor, state: tf.Tensor) -> tuple[tf.Tensor, tf.Tensor, tf.Tensor]:
         """One env step for a batch: -> (distribution params, value, next state)."""
         sa, sc = tf.split(state, self._split_at, axis=-1)
         feat, sa = self.actor.step(obs, sa)
@@ -112,7 +112,7 @@ class ActorCritic(keras.Model):
         vfeat, sc = self.critic.step(obs, sc)
         return self.pi_head(feat), self.v_head(vfeat)[:, 0], tf.concat([sa, sc], -1)
 
-    def sequences(self, obs: tf.Tensor, state: tf.Tensor):
+    def sequences(self, obs: tf.Tensor, state: tf.Tensor) -> tuple[tf.Tensor, tf.Tensor]:
         """Training pass over sequences (B, L, D) from their stored first states -> (params, values)."""
         sa, sc = tf.split(state, self._split_at, axis=-1)
         params = self.pi_head(self.actor.unroll(obs, sa))
@@ -120,7 +120,8 @@ class ActorCritic(keras.Model):
             return params, tf.zeros(tf.shape(obs)[:2])
         return params, self.v_head(self.critic.unroll(obs, sc))[..., 0]
 
-    def make_act(self, generator: tf.random.Generator, deterministic: bool = False, jit: bool = True):
+    def make_act(self, generator: tf.random.Generator, deterministic: bool = False,
+                 jit: bool = True) -> tf.types.experimental.ConcreteFunction:
         """One compiled call per vector step: (obs, state) -> action, log-prob, value, next state."""
         spec = [tf.TensorSpec((None, self.obs_dim), tf.float32),
                 tf.TensorSpec((None, self.state_size), tf.float32)]
@@ -138,7 +139,7 @@ class ActorCritic(keras.Model):
 
         return act.get_concrete_function()  # calling it skips tf.function's dispatch: ~2x less overhead
 
-    def make_value(self):
+    def make_value(self) -> tf.types.experimental.ConcreteFunction:
         spec = [tf.TensorSpec((None, self.obs_dim), tf.float32),
                 tf.TensorSpec((None, self.state_size), tf.float32)]
         return tf.function(lambda obs, state: self.step(obs, state)[1], input_signature=spec,

@@ -55,7 +55,8 @@ def _from_tensorboard(tb_dir: str, x: str, y: str) -> tuple[np.ndarray, np.ndarr
     return np.array(xs, float), np.array([series[y][s] for s in steps])
 
 
-def mean_band(curves: Sequence[tuple[np.ndarray, np.ndarray]], points: int = 200):
+def mean_band(curves: Sequence[tuple[np.ndarray, np.ndarray]], points: int = 200
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """-> (grid, mean, lowest, highest across curves) over the x range every curve covers."""
     start = max(c[0][0] for c in curves)
     stop = min(c[0][-1] for c in curves)

@@ -21,7 +21,8 @@ from derl_rnn.analysis.agent import Agent
 from derl_rnn.analysis.figures import CART, POLE, Plane, colour_map, fixed_state, save_figure
 
 
-def plane_response(agent: Agent, plane: Plane, points: int = 21, state: np.ndarray | float = 0.0):
+def plane_response(agent: Agent, plane: Plane, points: int = 21, state: np.ndarray | float = 0.0
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """-> (X, Y, first action entry, value), each (points, points), from the raw observations of ``plane``."""
     mesh_x, mesh_y, obs = plane.grid(agent.policy.obs_dim, points)
     action, value, _ = agent.probe(obs, fixed_state(agent, state, len(obs)))
