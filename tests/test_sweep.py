@@ -4,7 +4,6 @@ import json
 import os
 
 import numpy as np
-import pytest
 
 from derl_rnn import checkpoint
 from derl_rnn.analysis.sweep import RunSpec, launch, plan
@@ -68,16 +67,3 @@ def test_quick_experiment_then_relaunch_skips_then_resumes(tmp_path, capsys):
     assert "resumed, exit 0" in capsys.readouterr().out
     assert checkpoint.read_info(run_dir)["step"] == 20_500
 
-
-def test_experiment_bad_flags_exit_2_with_one_line(tmp_path, capsys):
-    import experiments.neuron_count as neuron_count
-    import experiments.portraits as portraits
-    for main, argv, named in [(neuron_count.main, ["--seeds", "0"], "'0'"),
-                              (neuron_count.main, ["--workers", "two"], "'two'"),
-                              (portraits.main, ["--run-dir", str(tmp_path)], str(tmp_path))]:
-        with pytest.raises(SystemExit) as stop:
-            main([*argv, "--root", str(tmp_path / "out")])
-        assert stop.value.code == 2
-        err = capsys.readouterr().err
-        assert len(err.strip().splitlines()) == 1 and named in err
-    assert not (tmp_path / "out").exists()

@@ -1,0 +1,44 @@
+"""Every experiment script runs end to end at its --tiny size and writes its figures and tables
+(the Acrobot one runs at --quick in test_sweep.py); bad flags stop them before any run."""
+import csv
+import importlib
+import os
+
+import pytest
+
+PNG = b"\x89PNG"
+# script -> (files under ROOT, {CSV: its first column, one row per run or setting})
+TINY = {
+    "cartpole_ltc_ppo": (["episode_length.png"], {"convergence.csv": ["LTC 5", "MLP 2x64"]}),
+    "neuron_count": (["failures.png"], {"failures.csv": ["5", "6"]}),
+    "masked_cartpole": (["episode_length.png"], {"failures.csv": ["LTC 16", "GRU 16", "MLP 2x64"]}),
+    "portraits": ([f"figures/ltc{n}-s0_{kind}.png" for n in (5, 32)
+                   for kind in ("portraits", "responses", "activations", "cell")], {}),
+}
+
+
+@pytest.mark.parametrize("script", TINY)
+def test_tiny_experiment_writes_its_figures_and_tables(script, tmp_path):
+    root = str(tmp_path)
+    assert importlib.import_module(f"experiments.{script}").main(["--tiny", "--root", root]) == 0
+    pngs, tables = TINY[script]
+    for name in pngs:
+        with open(os.path.join(root, name), "rb") as f:
+            assert f.read(4) == PNG, name
+    for name, first_column in tables.items():
+        with open(os.path.join(root, name)) as f:
+            assert [row[0] for row in csv.reader(f)][1:] == first_column
+
+
+def test_experiment_bad_flags_exit_2_with_one_line(tmp_path, capsys):
+    import experiments.neuron_count as neuron_count
+    import experiments.portraits as portraits
+    for main, argv, named in [(neuron_count.main, ["--seeds", "0"], "'0'"),
+                              (neuron_count.main, ["--workers", "two"], "'two'"),
+                              (portraits.main, ["--run-dir", str(tmp_path)], str(tmp_path))]:
+        with pytest.raises(SystemExit) as stop:
+            main([*argv, "--root", str(tmp_path / "out")])
+        assert stop.value.code == 2
+        err = capsys.readouterr().err
+        assert len(err.strip().splitlines()) == 1 and named in err
+    assert not (tmp_path / "out").exists()
