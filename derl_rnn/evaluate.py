@@ -15,12 +15,12 @@ import sys
 
 def build_parser() -> argparse.ArgumentParser:
     from derl_rnn.analysis.failures import RUNS, STEPS
-    from derl_rnn.run import Parser  # its errors are one line, exit status 2
+    from derl_rnn.run import Parser, positive_int  # its errors are one line, exit status 2
     p = Parser(prog="python -m derl_rnn.evaluate", description=__doc__.split("\n")[0],
                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("run_dir", metavar="RUN_DIR", help="a run folder (config.json + checkpoint.npz)")
-    p.add_argument("--runs", type=int, default=RUNS, help="simulations, one seed each")
-    p.add_argument("--steps", type=int, default=STEPS, help="env steps per simulation")
+    p.add_argument("--runs", type=positive_int, default=RUNS, help="simulations, one seed each")
+    p.add_argument("--steps", type=positive_int, default=STEPS, help="env steps per simulation")
     p.add_argument("--seed", type=int, default=0, help="seed of the first simulation")
     p.add_argument("--sample", action="store_true", help="sample actions instead of the mean / argmax")
     p.add_argument("--render", metavar="DIR", default="", help="write frames and episode.gif of one run here")
@@ -32,9 +32,6 @@ def main(argv: list[str] | None = None) -> int:
     if args.render:
         os.environ.setdefault("MUJOCO_GL", "egl")  # headless; read when mujoco is first imported
     prog = "python -m derl_rnn.evaluate"
-    if args.runs < 1 or args.steps < 1:
-        print(f"{prog}: error: --runs and --steps must be >= 1", file=sys.stderr)
-        return 2
     from derl_rnn.checkpoint import is_run  # no TensorFlow yet: a bad folder fails fast
     if not is_run(args.run_dir):
         print(f"{prog}: error: {args.run_dir!r} is not a run folder (it needs config.json and "

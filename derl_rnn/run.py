@@ -32,7 +32,7 @@ DEFAULTS = {
 ALGS = tuple(DEFAULTS)
 # Per-policy changes to an algorithm's table, for flags not given. The ODE cells: the report's 16
 # neurons; at PPO's 3e-4 a 16-unit LTC reached a mean length of 414 in 100k steps, at 1e-3 950 by 61k.
-ODE_CELLS = ("ltc", "ltc_tanh", "ctrnn", "node", "rnnode")
+ODE_CELLS = ("ltc", "ltc_tanh", "ctrnn", "node", "rnnode")  # cells.ODE_CELLS, without importing TensorFlow
 POLICY_DEFAULTS = {"ppo": {kind: dict(units=16, lr=1e-3) for kind in ODE_CELLS}, "reinforce": {}}
 HELP = {
     "policy": "actor network: mlp or a cell kind", "critic": "same | none | a policy kind",
@@ -58,6 +58,12 @@ def str2bool(text: str) -> bool:
     if value is None:
         raise argparse.ArgumentTypeError(f"{text!r} is not a boolean (true/false)")
     return value
+
+
+def positive_int(text: str) -> int:
+    if not text.isdigit() or int(text) < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number >= 1")
+    return int(text)
 
 
 class Parser(argparse.ArgumentParser):

@@ -25,6 +25,11 @@ def test_ode_cells_get_their_own_ppo_defaults_unless_given():
     assert (parse(["--policy", "gru"])[0].units, parse(["--policy", "gru"])[0].lr) == (64, 3e-4)
 
 
+def test_run_knows_every_ode_cell_the_cells_package_has():
+    from derl_rnn import cells, run
+    assert run.ODE_CELLS == tuple(cells.ODE_CELLS)
+
+
 def test_each_algorithm_has_its_own_defaults():
     assert parse([])[0].env == "InvertedPendulum-v5"
     cfg = parse(["--alg", "reinforce"])[0]

@@ -16,7 +16,7 @@ from typing import Mapping, Sequence, TypeVar
 from derl_rnn.analysis.agent import Agent
 from derl_rnn.analysis.failures import FailureReport, failure_rate
 from derl_rnn.analysis.sweep import RunSpec, launch
-from derl_rnn.run import Parser
+from derl_rnn.run import Parser, positive_int
 
 T = TypeVar("T")
 K = TypeVar("K")
@@ -29,12 +29,6 @@ REPORT_PPO = ("--alg", "ppo", "--env", "InvertedPendulum-v5", "--reward", "cartp
 TINY_PPO = ("--num-envs", "2", "--steps-per-env", "64", "--epochs", "2", "--minibatches", "2",
             "--solver", "euler", "--unfolds", "1")
 CONVERGED_LENGTH = 950.0  # the mean episode length (of 1000 at most) that counts as solved
-
-
-def positive_int(text: str) -> int:
-    if not text.isdigit() or int(text) < 1:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number >= 1")
-    return int(text)
 
 
 def parser(doc: str, seeds: bool = True) -> argparse.ArgumentParser:
