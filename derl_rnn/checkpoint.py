@@ -8,10 +8,11 @@ from __future__ import annotations
 
 import json
 import os
-from types import SimpleNamespace
 from typing import TYPE_CHECKING
 
 import numpy as np
+
+from derl_rnn.config import TrainConfig, from_dict
 
 if TYPE_CHECKING:  # imported inside load_policy: reading a checkpoint's info needs no TensorFlow
     from derl_rnn.envs import ObsNormalizer
@@ -63,12 +64,20 @@ def is_run(run_dir: str) -> bool:
     return all(os.path.isfile(os.path.join(run_dir, f)) for f in (CONFIG, CHECKPOINT))
 
 
-def read_config(run_dir: str) -> SimpleNamespace:
-    with open(os.path.join(run_dir, CONFIG)) as f:
-        return SimpleNamespace(**json.load(f))
+def read_config(run_dir: str) -> TrainConfig:
+    """The run's config; a ``config.json`` of an earlier version gets the new fields' defaults."""
+    path = os.path.join(run_dir, CONFIG)
+    with open(path) as f:
+        try:
+            values = json.load(f)
+        except json.JSONDecodeError as e:
+            raise ValueError(f"{path} is not valid JSON ({e})") from None
+    if not isinstance(values, dict):
+        raise ValueError(f"{path} holds a {type(values).__name__}, not a config")
+    return from_dict(values, source=path)
 
 
-def load_policy(run_dir: str) -> tuple[ActorCritic, ObsNormalizer, SimpleNamespace]:
+def load_policy(run_dir: str) -> tuple[ActorCritic, ObsNormalizer, TrainConfig]:
     """A saved policy with its normalisation, for evaluation without the trainer:
     returns (policy, obs_normalizer, config)."""
     from derl_rnn.envs import ObsNormalizer, make_env

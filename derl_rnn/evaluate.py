@@ -15,7 +15,7 @@ import sys
 
 def build_parser() -> argparse.ArgumentParser:
     from derl_rnn.analysis.failures import RUNS, STEPS
-    from derl_rnn.run import Parser, positive_int  # its errors are one line, exit status 2
+    from derl_rnn.cli import Parser, positive_int  # its errors are one line, exit status 2
     p = Parser(prog="python -m derl_rnn.evaluate", description=__doc__.split("\n")[0],
                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("run_dir", metavar="RUN_DIR", help="a run folder (config.json + checkpoint.npz)")

@@ -12,26 +12,26 @@ import numpy as np
 import tensorflow as tf
 import tensorflow_probability as tfp
 
-from derl_rnn.cells import CELL_KINDS, make_cell
+from derl_rnn.cells import make_cell
+from derl_rnn.config import OdeOptions, TrainConfig
 
 tfd = tfp.distributions
-POLICY_KINDS = ("mlp", *CELL_KINDS)
 
 
 class Encoder(keras.layers.Layer):
     """Observation (and inner state) -> features: an MLP, or one step / an unroll of a cell."""
 
-    def __init__(self, kind: str, units: int, cell_options: dict | None = None, **kwargs):
+    def __init__(self, kind: str, units: int, ode: OdeOptions | None = None, **kwargs):
         super().__init__(**kwargs)
         self.kind = kind
         if kind == "mlp":
             self.hidden = [keras.layers.Dense(units, activation="tanh") for _ in range(2)]
             self.sizes: list[int] = []
         else:
-            self.cell = make_cell(kind, units, **(cell_options or {}))
+            self.cell = make_cell(kind, units, ode)
             size = self.cell.state_size
             self.sizes = [size] if isinstance(size, int) else list(size)
-            # a loop, not unrolled: same speed, and at L = 8 less than half the XLA compile (LTC: 44 s -> 20 s)
+            # a loop, not unrolled: the same speed, and XLA compiles a loop much faster than its unrolling
             self.rnn = keras.layers.RNN(self.cell, return_sequences=True)
 
     @property
@@ -67,7 +67,7 @@ class ActorCritic(keras.Model):
     """pi(a | o, h) and V(o, h); the critic may be another kind of network, or none."""
 
     def __init__(self, obs_dim: int, action_space: gym.Space, actor: str, critic: str,
-                 units: int, cell_options: dict | None = None, **kwargs):
+                 units: int, ode: OdeOptions | None = None, **kwargs):
         super().__init__(**kwargs)
         if isinstance(action_space, gym.spaces.Discrete):
             self.discrete, out_dim = True, int(action_space.n)
@@ -77,10 +77,10 @@ class ActorCritic(keras.Model):
             raise ValueError(f"action space {action_space} is not supported; "
                              "use a Discrete or a 1-d Box action space")
         self.obs_dim = obs_dim
-        self.actor = Encoder(actor, units, cell_options, name="actor")
+        self.actor = Encoder(actor, units, ode, name="actor")
         self.pi_head = keras.layers.Dense(out_dim, kernel_initializer=keras.initializers.Orthogonal(0.01))
         self.has_critic = critic != "none"
-        self.critic = Encoder(critic, units, cell_options, name="critic") if self.has_critic else None
+        self.critic = Encoder(critic, units, ode, name="critic") if self.has_critic else None
         self.v_head = keras.layers.Dense(1) if self.has_critic else None
         if not self.discrete:
             self.log_std = self.add_weight(shape=(out_dim,), initializer="zeros", name="log_std")
@@ -112,7 +112,7 @@ class ActorCritic(keras.Model):
         vfeat, sc = self.critic.step(obs, sc)
         return self.pi_head(feat), self.v_head(vfeat)[:, 0], tf.concat([sa, sc], -1)
 
-    def sequences(self, obs: tf.Tensor, state: tf.Tensor) -> tuple[tf.Tensor, tf.Tensor]:
+    def forward_sequences(self, obs: tf.Tensor, state: tf.Tensor) -> tuple[tf.Tensor, tf.Tensor]:
         """Training pass over sequences (B, L, D) from their stored first states -> (params, values)."""
         sa, sc = tf.split(state, self._split_at, axis=-1)
         params = self.pi_head(self.actor.unroll(obs, sa))
@@ -146,12 +146,10 @@ class ActorCritic(keras.Model):
                            autograph=False).get_concrete_function()
 
 
-def build_policy(cfg, observation_space: gym.Space, action_space: gym.Space) -> ActorCritic:
-    """The policy a config describes (``cfg.policy``, ``cfg.critic``, ``cfg.units``, cell options)."""
+def build_policy(cfg: TrainConfig, observation_space: gym.Space, action_space: gym.Space) -> ActorCritic:
+    """The policy a config describes (``cfg.policy``, ``cfg.critic``, ``cfg.units``, ``cfg.ode``)."""
     if not (isinstance(observation_space, gym.spaces.Box) and len(observation_space.shape) == 1):
         raise ValueError(f"observation space {observation_space} is not supported; "
                          "use an env with a 1-d Box observation space")
-    critic = cfg.policy if cfg.critic == "same" else cfg.critic
-    options = {"solver": cfg.solver, "unfolds": cfg.unfolds, "grad": cfg.grad,
-               "rtol": cfg.rtol, "atol": cfg.atol, "dt": cfg.cell_dt}
-    return ActorCritic(observation_space.shape[0], action_space, cfg.policy, critic, cfg.units, options)
+    actor, critic = cfg.actor_critic
+    return ActorCritic(observation_space.shape[0], action_space, actor, critic, cfg.units, cfg.ode)

@@ -5,6 +5,7 @@ import gymnasium as gym
 import numpy as np
 import tensorflow as tf
 
+from derl_rnn.data import Rollout
 from derl_rnn.envs import ObsNormalizer, RewardScaler
 from derl_rnn.policy import ActorCritic
 
@@ -22,19 +23,19 @@ class Runner:
         space = envs.single_action_space
         self.low, self.high = ((space.low, space.high) if isinstance(space, gym.spaces.Box)
                                else (None, None))
-        self.episodes: list[tuple[float, int]] = []  # (env's own return, length) of ended episodes
 
     def reset(self, seed: int | None = None) -> None:
         obs, _ = self.envs.reset(seed=seed)
         self.obs = self.obs_norm(obs, update=True)
         self.state = self.policy.initial_state(self.n)
 
-    def collect(self, steps: int, one_episode_each: bool = False) -> dict[str, np.ndarray]:
+    def collect(self, steps: int, one_episode_each: bool = False) -> Rollout:
         """``steps`` vector steps; with ``one_episode_each`` envs whose first episode ended stop
         counting (their later steps are ``valid = False``) and the loop ends once all have."""
         keys = ("obs", "state", "action", "logp", "value", "reward",
                 "terminated", "truncated", "final_value", "valid")
         buf: dict[str, list] = {k: [] for k in keys}
+        episodes: list[tuple[float, int]] = []
         live = np.ones(self.n, bool)
         for _ in range(steps):
             action, logp, value, next_state = self.act(self.obs, self.state)
@@ -46,7 +47,7 @@ class Runner:
             if done.any():
                 final = info["final_info"]
                 ended = final["_episode"]
-                self.episodes += [(float(r), int(l)) for r, l in
+                episodes += [(float(r), int(l)) for r, l in
                                   zip(final["episode"]["r"][ended & live], final["episode"]["l"][ended & live])]
                 if trunc.any() and self.policy.has_critic:
                     final_obs = np.stack([o if t else np.zeros_like(obs[0])
@@ -60,7 +61,6 @@ class Runner:
             self.obs, self.state = self.obs_norm(obs, update=True), next_state
             if not live.any():
                 break
-        out = {k: np.stack(v) for k, v in buf.items()}
-        out["last_value"] = self.value(self.obs, self.state).numpy() if self.policy.has_critic \
-            else np.zeros(self.n, np.float32)
-        return out
+        last_value = (self.value(self.obs, self.state).numpy() if self.policy.has_critic
+                      else np.zeros(self.n, np.float32))
+        return Rollout(**{k: np.stack(v) for k, v in buf.items()}, last_value=last_value, episodes=episodes)

@@ -2,9 +2,11 @@
 from __future__ import annotations
 
 import collections
+import dataclasses
 import json
 import os
-from types import SimpleNamespace
+import sys
+import time
 
 import keras
 import numpy as np
@@ -13,6 +15,7 @@ import tensorflow as tf
 from derl_rnn import checkpoint
 from derl_rnn.algs.ppo import PPO
 from derl_rnn.algs.reinforce import Reinforce
+from derl_rnn.config import TrainConfig
 from derl_rnn.envs import ObsNormalizer, RewardScaler, make_vec_env, parse_mask
 from derl_rnn.logger import Logger
 from derl_rnn.policy import build_policy
@@ -22,7 +25,7 @@ ALGORITHMS = {"ppo": PPO, "reinforce": Reinforce}
 
 
 class Trainer:
-    def __init__(self, cfg: SimpleNamespace, run_dir: str):
+    def __init__(self, cfg: TrainConfig, run_dir: str):
         self.cfg, self.run_dir = cfg, run_dir
         keras.utils.set_random_seed(cfg.seed)
         self.envs = make_vec_env(cfg.env, cfg.num_envs, cfg.asynchronous, mask_obs=parse_mask(cfg.mask_obs),
@@ -62,14 +65,18 @@ class Trainer:
         left = -(-(cfg.total_steps - self.step) // cfg.num_envs)  # end at the requested count
         rollout = self.runner.collect(min(cfg.steps_per_env, left), self.alg.collects_episodes)
         metrics = self.alg.update(self.alg.prepare(rollout), self.step / cfg.total_steps, self.rng)
-        self.step += int(rollout["valid"].sum())
+        self.step += rollout.steps
         self.update += 1
-        ended, self.runner.episodes = self.runner.episodes, []
-        self.recent.extend(ended)
-        return metrics, ended
+        self.recent.extend(rollout.episodes)
+        return metrics, rollout.episodes
 
     def train(self, resume: bool = False) -> None:
+        """Train to ``cfg.total_steps``, from the run folder's checkpoint with ``resume``."""
         cfg = self.cfg
+        os.makedirs(self.run_dir, exist_ok=True)
+        write_config(cfg, self.run_dir)
+        print(f"run folder: {self.run_dir}  (tensorboard --logdir {os.path.dirname(self.run_dir) or '.'})",
+              file=sys.stderr)
         if resume:
             self.restore()
         title = f"{cfg.alg} {cfg.policy} {cfg.env}"
@@ -89,6 +96,26 @@ class Trainer:
             self.envs.close()
 
 
-def write_config(cfg: SimpleNamespace, run_dir: str) -> None:
+def write_config(cfg: TrainConfig, run_dir: str) -> None:
     with open(os.path.join(run_dir, checkpoint.CONFIG), "w") as f:
-        json.dump(vars(cfg), f, indent=2, sort_keys=True)
+        json.dump(cfg.to_dict(), f, indent=2)
+
+
+def new_run_dir(cfg: TrainConfig) -> str:
+    """``cfg.logdir/cfg.run_name`` (by default env-alg-policy-sSEED-time); refuses an existing run."""
+    name = cfg.run_name or f"{cfg.env.replace(':', '_')}-{cfg.alg}-{cfg.policy}-s{cfg.seed}-" \
+                           f"{time.strftime('%Y%m%d-%H%M%S')}"
+    run_dir = os.path.join(cfg.logdir, name)
+    if os.path.exists(os.path.join(run_dir, checkpoint.CONFIG)):
+        raise ValueError(f"run folder {run_dir!r} already exists; use --resume {run_dir} or another --run-name")
+    return run_dir
+
+
+def train(cfg: TrainConfig, resume: str = "") -> str:
+    """Train the run ``cfg`` describes (or continue the run folder ``resume``, with ``cfg.total_steps``)
+    -> its run folder. The Python twin of ``python -m derl_rnn.run``; raises ValueError on bad input."""
+    if resume:
+        cfg = dataclasses.replace(checkpoint.read_config(resume), total_steps=cfg.total_steps)
+    run_dir = resume or new_run_dir(cfg)
+    Trainer(cfg, run_dir).train(resume=bool(resume))
+    return run_dir

@@ -11,9 +11,10 @@ with: about 100 steps per episode after training. Writes ``ROOT/episode_length.p
 import os
 import sys
 
-from derl_rnn.analysis import experiment
+from derl_rnn.studies import experiment
 from derl_rnn.analysis.curves import plot_curves, read_curve
-from derl_rnn.analysis.sweep import RunSpec
+from derl_rnn.config import ReinforceConfig
+from derl_rnn.studies.launcher import RunSpec
 
 BLOG_CLAIM = 100  # steps per episode after training
 
@@ -24,9 +25,8 @@ def main(argv: list[str] | None = None) -> int:
     root = experiment.root(args, __file__)
     steps = experiment.pick(args, full=500_000, quick=20_000, tiny=1_000)
     seeds = range(experiment.pick(args, args.seeds, min(args.seeds, 2), 1))
-    specs = [RunSpec(f"gru-s{s}", ("--alg", "reinforce", "--env", "Acrobot-v1", "--policy", "gru",
-                                   "--units", "16", "--seq-len", "10", "--total-steps", str(steps),
-                                   "--seed", str(s))) for s in seeds]
+    specs = [RunSpec(f"gru-s{s}", ReinforceConfig(env="Acrobot-v1", policy="gru", units=16, seq_len=10,
+                                                  total_steps=steps, seed=s)) for s in seeds]
     dirs = experiment.train_groups(args, root, {"gru": specs})["gru"]
     if not dirs:
         return 1

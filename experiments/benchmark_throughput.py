@@ -12,11 +12,12 @@ whose time (mostly compiling) is printed on its own.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import statistics
 import tempfile
 import time
 
-from derl_rnn.run import parse, validate
+from derl_rnn.cli import parse_config
 from derl_rnn.trainer import Trainer
 
 
@@ -30,10 +31,9 @@ def median_rate(fn, steps: int, repeats: int) -> float:
 
 
 def measure(policy: str, num_envs: int, env: str, repeats: int, extra: list[str]) -> dict[str, float]:
-    cfg, _ = parse(["--policy", policy, "--num-envs", str(num_envs), "--env", env, *extra])
-    validate(cfg)
     steps_per_env = 2048 // num_envs  # same 2048-step rollout as the default PPO settings
-    cfg.steps_per_env = steps_per_env
+    cfg = parse_config(["--policy", policy, "--num-envs", str(num_envs), "--env", env, *extra])[0]
+    cfg = dataclasses.replace(cfg, steps_per_env=steps_per_env)
     with tempfile.TemporaryDirectory() as run_dir:
         trainer = Trainer(cfg, run_dir)
         envs, runner = trainer.envs, trainer.runner

@@ -16,7 +16,7 @@ import sys
 
 import numpy as np
 
-from derl_rnn.analysis import experiment
+from derl_rnn.studies import experiment
 from derl_rnn.analysis.curves import first_reach, plot_curves, read_curve
 
 

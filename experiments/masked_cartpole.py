@@ -13,7 +13,7 @@ masked task with LTC cells. Writes ``ROOT/episode_length.png`` and ``ROOT/failur
 import os
 import sys
 
-from derl_rnn.analysis import experiment
+from derl_rnn.studies import experiment
 from derl_rnn.analysis.curves import plot_curves
 
 POLICIES = {"LTC 16": ("ltc", 16, 8), "GRU 16": ("gru", 16, 8), "MLP 2x64": ("mlp", 64, 1)}  # kind, units, L
@@ -27,7 +27,7 @@ def main(argv: list[str] | None = None) -> int:
     seeds = range(experiment.pick(args, args.seeds, 1, 1))
     runs, eval_steps = experiment.pick(args, (20, 128), (20, 128), (2, 128))
     specs = {label: [experiment.cartpole_run(args, f"{kind}{units}-s{s}", kind, units, steps, s,
-                                             ("--mask-obs", "2,3", "--seq-len", str(seq_len)))
+                                             mask_obs="2,3", seq_len=seq_len)
                      for s in seeds] for label, (kind, units, seq_len) in POLICIES.items()}
     groups = experiment.train_groups(args, root, specs)
     print(plot_curves(groups, os.path.join(root, "episode_length.png"), threshold=experiment.CONVERGED_LENGTH,

@@ -16,7 +16,7 @@ import sys
 import numpy as np
 from matplotlib.figure import Figure
 
-from derl_rnn.analysis import experiment
+from derl_rnn.studies import experiment
 from derl_rnn.analysis.figures import save_figure
 
 

@@ -13,7 +13,7 @@ import os
 import sys
 
 from derl_rnn import checkpoint
-from derl_rnn.analysis import experiment
+from derl_rnn.studies import experiment
 from derl_rnn.analysis.activations import plot_activations
 from derl_rnn.analysis.agent import Agent
 from derl_rnn.analysis.cell_drawing import draw_cell

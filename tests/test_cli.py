@@ -7,7 +7,13 @@ import sys
 import pytest
 
 import tests.toy_envs  # noqa: F401
-from derl_rnn.run import DEFAULTS, main, parse
+from derl_rnn.cli import config_fields, parse_config, to_argv
+from derl_rnn.config import PPOConfig, ReinforceConfig, from_dict
+from derl_rnn.run import main
+
+
+def parse(argv):
+    return parse_config(argv)[:2]
 
 
 def test_boolean_flags_parse_false_as_false():
@@ -25,16 +31,35 @@ def test_ode_cells_get_their_own_ppo_defaults_unless_given():
     assert (parse(["--policy", "gru"])[0].units, parse(["--policy", "gru"])[0].lr) == (64, 3e-4)
 
 
-def test_run_knows_every_ode_cell_the_cells_package_has():
-    from derl_rnn import cells, run
-    assert run.ODE_CELLS == tuple(cells.ODE_CELLS)
+def test_the_python_config_equals_the_command_lines():
+    assert PPOConfig(policy="ltc") == parse(["--policy", "ltc"])[0]
+    assert PPOConfig(policy="ltc").ode.solver == "rk4"
+    cfg = parse(["--policy", "ltc", "--cell-dt", "0.5", "--lr", "0.002", "--norm-obs", "false", "--seed", "3"])[0]
+    assert cfg.ode.dt == 0.5
+    assert parse(to_argv(cfg))[0] == cfg  # the launcher's round trip
+    assert from_dict(cfg.to_dict()) == cfg  # config.json's
+
+
+def test_a_flat_config_json_of_an_earlier_version_still_loads():
+    old = {"alg": "ppo", "policy": "ltc", "units": 5, "solver": "euler", "cell_dt": 0.5, "resume": "",
+           "lr": 2e-4}  # earlier versions: ODE options beside the rest, and no newer fields
+    cfg = from_dict(old)
+    assert (cfg.units, cfg.ode.solver, cfg.ode.dt, cfg.ode.unfolds, cfg.epochs) == (5, "euler", 0.5, 6, 10)
+    with pytest.raises(ValueError, match="unknown setting 'bogus'"):
+        from_dict({**old, "bogus": 1})
 
 
 def test_each_algorithm_has_its_own_defaults():
     assert parse([])[0].env == "InvertedPendulum-v5"
     cfg = parse(["--alg", "reinforce"])[0]
+    assert isinstance(cfg, ReinforceConfig)
     assert (cfg.env, cfg.seq_len, cfg.lr, cfg.clip_norm) == ("Acrobot-v1", 10, 0.01, 5.0)
-    assert set(DEFAULTS["ppo"]) - set(vars(parse([])[0])) == set()
+
+
+def test_every_field_has_help_text():
+    for cls in (PPOConfig, ReinforceConfig):
+        for field, _ in config_fields(cls):
+            assert len(field.metadata["help"]) > 10, field.name
 
 
 @pytest.mark.parametrize("flags, needle", [
@@ -42,9 +67,14 @@ def test_each_algorithm_has_its_own_defaults():
     (["--policy", "transformer"], "'transformer'"),
     (["--env", "NoSuchEnv-v9"], "'NoSuchEnv-v9'"),
     (["--env", "tests.toy_envs:CountdownMulti-v0"], "MultiDiscrete"),
-    (["--num-envs", "0"], "--num-envs must be > 0, got 0"),
-    (["--units", "0"], "--units must be > 0, got 0"),
-    (["--total-steps", "-5"], "--total-steps must be > 0"),
+    (["--num-envs", "0"], "--num-envs must be >= 1, got 0"),
+    (["--units", "0"], "--units must be >= 1, got 0"),
+    (["--total-steps", "-5"], "--total-steps must be >= 1"),
+    (["--gamma", "2"], "--gamma must be <= 1, got 2"),
+    (["--lr", "inf"], "--lr must be finite"),
+    (["--gae-lambda", "nan"], "--gae-lambda must be finite"),
+    (["--seed", "-1"], "--seed must be >= 0, got -1"),
+    (["--solver", "midpoint"], "--solver 'midpoint' is unknown"),
     (["--lr", "abc"], "'abc'"),
     (["--norm-obs", "maybe"], "'maybe'"),
     (["--mask-obs", "7"], "index 7"),
@@ -77,9 +107,10 @@ def test_help_lists_every_flag_with_its_default(capsys):
     with pytest.raises(SystemExit):
         main(["--alg", "reinforce", "--help"])
     text = capsys.readouterr().out
-    for key in DEFAULTS["reinforce"]:
-        assert "--" + key.replace("_", "-") in text
-    assert "Acrobot-v1" in text
+    for field, _ in config_fields(ReinforceConfig):
+        assert (field.metadata.get("flag") or field.name.replace("_", "-")) in text
+    assert "Acrobot-v1" in text and "(default: 0.01)" in text
+    assert "semi_implicit" in " ".join(text.split())  # the choices are listed
 
 
 def test_config_json_and_tensorboard_curves_are_written(tmp_path):

@@ -4,13 +4,16 @@ import tensorflow as tf
 
 from derl_rnn.algs.ppo import ppo_loss
 from derl_rnn.algs.reinforce import reinforce_loss
+from derl_rnn.data import SequenceBatch
 
 MASK = np.array([[1, 1, 0], [1, 0, 0]], np.float32)
 REAL = MASK > 0
 
 
 def batch(**extra):
-    return {"mask": tf.constant(MASK), **{k: tf.constant(v, tf.float32) for k, v in extra.items()}}
+    zeros = tf.zeros(MASK.shape)
+    return SequenceBatch(obs=zeros[..., None], action=zeros, state0=zeros[:, :0], mask=tf.constant(MASK),
+                         **{k: tf.constant(v, tf.float32) for k, v in extra.items()})
 
 
 def test_ppo_loss_matches_hand_computation_and_ignores_padding():
@@ -65,3 +68,14 @@ def test_minibatches_cover_every_sequence_once_per_epoch_with_padding_spread_thi
         fill = (idx == n).sum(1)
         assert fill.max() <= max(1, -(-fill.sum() // (3 * m)))  # the fill is spread evenly
     assert (minibatch_indices(2048, 32, 1, rng) < 2048).all()  # the default rollout needs none
+
+
+def test_loss_inputs_of_the_wrong_shape_are_refused_not_broadcast():
+    """An (S, L, 1) value against (S, L) targets would broadcast to (S, L, L) without an error."""
+    import pytest
+    ones = np.ones(MASK.shape, np.float32)
+    b = batch(logp=ones, adv=ones, value=ones, ret=ones)
+    with pytest.raises(ValueError, match=r"values has shape \(2, 3, 1\)"):
+        ppo_loss(tf.constant(ones), tf.constant(ones), tf.constant(ones[..., None]), b, 0.2, 0.5, 0.0)
+    with pytest.raises(ValueError, match="logp has shape"):
+        reinforce_loss(tf.constant(ones[:, :2]), tf.constant(ones), b, 0.0)

@@ -11,12 +11,12 @@ def test_state_is_zero_exactly_at_episode_starts():
                 "--num-envs", "2", "--norm-obs", "false")
     t.runner.reset(seed=0)
     ro = t.runner.collect(9)
-    norms = np.abs(ro["state"]).sum(-1)  # (T, N)
+    norms = np.abs(ro.state).sum(-1)  # (T, N)
     starts = (np.arange(9) % 3 == 0)[:, None].repeat(2, 1)  # episodes of length 3
     assert (norms[starts] == 0).all()
     assert (norms[~starts] > 0).all()
-    np.testing.assert_array_equal(ro["terminated"][:, 0], np.arange(9) % 3 == 2)
-    assert t.runner.episodes == [(3.0, 3)] * 6
+    np.testing.assert_array_equal(ro.terminated[:, 0], np.arange(9) % 3 == 2)
+    assert ro.episodes == [(3.0, 3)] * 6
 
 
 def test_truncated_steps_carry_the_value_of_the_final_observation():
@@ -24,20 +24,20 @@ def test_truncated_steps_carry_the_value_of_the_final_observation():
                 "--norm-obs", "false")
     t.runner.reset(seed=0)
     ro = t.runner.collect(6)
-    trunc = ro["truncated"][:, 0]
+    trunc = ro.truncated[:, 0]
     np.testing.assert_array_equal(trunc, [0, 0, 0, 1, 0, 0])
     expected = t.runner.value(np.array([[96.0, 1.0]] * 2, np.float32), np.zeros((2, 0), np.float32))
-    np.testing.assert_allclose(ro["final_value"][3], expected.numpy(), rtol=1e-6)
-    assert (ro["final_value"][~ro["truncated"]] == 0).all()
+    np.testing.assert_allclose(ro.final_value[3], expected.numpy(), rtol=1e-6)
+    assert (ro.final_value[~ro.truncated] == 0).all()
     # the step after the cut is a fresh episode's first observation, not the final one
-    np.testing.assert_array_equal(ro["obs"][4, 0], [100.0, 1.0])
+    np.testing.assert_array_equal(ro.obs[4, 0], [100.0, 1.0])
 
 
 def test_one_episode_each_marks_later_steps_invalid():
     t = trainer("--alg", "reinforce", "--env", "tests.toy_envs:Countdown-v0", "--num-envs", "2")
     t.runner.reset(seed=0)
     ro = t.runner.collect(10, one_episode_each=True)
-    assert ro["valid"].shape[0] == 3 and ro["valid"].all()  # both episodes end at step 3: loop stops
+    assert ro.valid.shape[0] == 3 and ro.valid.all()  # both episodes end at step 3: loop stops
 
 
 def test_box_actions_are_clipped_for_the_env_but_stored_raw():
@@ -45,7 +45,7 @@ def test_box_actions_are_clipped_for_the_env_but_stored_raw():
     t.policy.log_std.assign([2.0])  # std e^2: samples far outside [-1, 1]
     t.runner.reset(seed=0)
     ro = t.runner.collect(5)
-    assert np.abs(ro["action"]).max() > 1.0
+    assert np.abs(ro.action).max() > 1.0
 
 
 def test_masked_observation_entries_are_zero_and_async_envs_agree():
@@ -57,9 +57,9 @@ def test_masked_observation_entries_are_zero_and_async_envs_agree():
         t.runner.reset(seed=0)
         rollouts.append(t.runner.collect(4))
         t.envs.close()
-    assert (rollouts[0]["obs"][..., 0] == 0).all() and (rollouts[0]["obs"][..., 1] == 1).all()
+    assert (rollouts[0].obs[..., 0] == 0).all() and (rollouts[0].obs[..., 1] == 1).all()
     for k in ("obs", "reward", "terminated"):
-        np.testing.assert_array_equal(rollouts[0][k], rollouts[1][k])
+        np.testing.assert_array_equal(getattr(rollouts[0], k), getattr(rollouts[1], k))
 
 
 def test_report_reward_trains_on_1_minus_q_u2_but_logs_the_envs_own_return():
@@ -67,13 +67,13 @@ def test_report_reward_trains_on_1_minus_q_u2_but_logs_the_envs_own_return():
                 "--control-penalty", "0.5", "--norm-obs", "false", "--norm-reward", "false")
     t.runner.reset(seed=0)
     ro = t.runner.collect(200)
-    u = np.clip(ro["action"][..., 0], -3, 3)
-    term = ro["terminated"]
-    np.testing.assert_allclose(ro["reward"][~term], 1 - 0.5 * u[~term] ** 2, rtol=1e-5)
-    assert (ro["reward"][term] == -2).all() and term.sum() >= 1
+    u = np.clip(ro.action[..., 0], -3, 3)
+    term = ro.terminated
+    np.testing.assert_allclose(ro.reward[~term], 1 - 0.5 * u[~term] ** 2, rtol=1e-5)
+    assert (ro.reward[term] == -2).all() and term.sum() >= 1
     first_len = int(np.argmax(term[:, 0])) + 1
     # the env's own return: InvertedPendulum-v5 pays 1 per step that does not terminate
-    assert t.runner.episodes[0] == (float(first_len - 1), first_len)
+    assert ro.episodes[0] == (float(first_len - 1), first_len)
 
 
 @pytest.mark.parametrize("policy, seq_len", [("gru", 1), ("gru", 5), ("lstm", 3), ("mlp", 4)])
@@ -84,12 +84,12 @@ def test_training_pass_over_sequences_reproduces_the_rollouts_log_probs_and_valu
                 "--seq-len", str(seq_len))
     t.runner.reset(seed=0)
     ro = t.runner.collect(40)  # several CartPole episodes end inside, one runs past the end
-    assert ro["terminated"].sum() >= 2
+    assert ro.terminated.sum() >= 2
     batch = t.alg.prepare(ro)
     logp, _, values = policy_terms(t.policy, batch)
-    m = batch["mask"] > 0
-    np.testing.assert_allclose(logp.numpy()[m], batch["logp"][m], rtol=1e-5, atol=1e-5)
-    np.testing.assert_allclose(values.numpy()[m], batch["value"][m], rtol=1e-5, atol=1e-5)
+    m = batch.mask > 0
+    np.testing.assert_allclose(logp.numpy()[m], batch.logp[m], rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(values.numpy()[m], batch.value[m], rtol=1e-5, atol=1e-5)
 
 
 def test_dopri_bptt_trains_without_xla_and_everything_else_with_it():

@@ -6,9 +6,9 @@ import os
 import numpy as np
 
 from derl_rnn import checkpoint
-from derl_rnn.analysis.sweep import RunSpec, launch, plan
-
-FLAGS = ("--alg", "reinforce", "--env", "Acrobot-v1", "--units", "4", "--total-steps")
+from derl_rnn.cli import to_argv
+from derl_rnn.config import ReinforceConfig
+from derl_rnn.studies.launcher import RunSpec, launch, plan
 
 
 def fake_run(root, name, saved_total, progress_steps, saved_step=None):
@@ -27,7 +27,8 @@ def fake_run(root, name, saved_total, progress_steps, saved_step=None):
 
 def test_plan_for_each_state_of_a_run_folder(tmp_path):
     root = str(tmp_path)
-    spec = lambda name, total: RunSpec(name, FLAGS + (str(total),))  # noqa: E731
+    config = lambda total: ReinforceConfig(units=4, total_steps=total)  # noqa: E731
+    spec = lambda name, total: RunSpec(name, config(total))  # noqa: E731
     fake_run(root, "finished", 1000, [500, 1000], saved_step=1000)
     assert plan(spec("finished", 1000), root) is None
     interrupted = fake_run(root, "interrupted", 1000, [500], saved_step=500)
@@ -37,7 +38,8 @@ def test_plan_for_each_state_of_a_run_folder(tmp_path):
     assert plan(spec("late", 1000), root) == ["--resume", late]
     assert plan(spec("finished", 2000), root) == ["--resume", os.path.join(root, "finished"), "--total-steps", "2000"]
     empty = fake_run(root, "empty", 1000, [])
-    assert plan(spec("empty", 1000), root) == [*FLAGS, "1000", "--logdir", root, "--run-name", "empty"]
+    assert plan(spec("empty", 1000), root) == to_argv(ReinforceConfig(units=4, total_steps=1000, logdir=root,
+                                                                      run_name="empty"))
     assert not os.path.exists(empty)
     assert plan(spec("new", 1000), root)[-1] == "new"
 
@@ -63,7 +65,7 @@ def test_quick_experiment_then_relaunch_skips_then_resumes(tmp_path, capsys):
     assert "gru-s0: finished, skipped" in out and "gru-s1: finished, skipped" in out
     assert os.path.getmtime(os.path.join(run_dir, "checkpoint.npz")) == stamp
     # a resumed run keeps its saved config: only the new total matters
-    assert launch([RunSpec("gru-s0", ("--alg", "reinforce", "--total-steps", "20500"))], root) == {"gru-s0": 0}
+    assert launch([RunSpec("gru-s0", ReinforceConfig(total_steps=20500))], root) == {"gru-s0": 0}
     assert "resumed, exit 0" in capsys.readouterr().out
     assert checkpoint.read_info(run_dir)["step"] == 20_500
 

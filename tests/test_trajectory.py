@@ -2,7 +2,7 @@
 import numpy as np
 
 from derl_rnn import trajectory
-from derl_rnn.algs import to_sequences
+from derl_rnn.data import Rollout, SequenceBatch
 
 
 def col(*xs):
@@ -68,7 +68,7 @@ def test_sequences_cut_at_episode_boundaries_and_pad():
     T, N, L = 7, 2, 3
     done = np.zeros((T, N), bool)
     done[1, 0] = done[6, 0] = True
-    idx, mask = trajectory.sequences(done, np.ones((T, N), bool), L)
+    idx, mask = trajectory.cut_sequences(done, np.ones((T, N), bool), L)
     flat = lambda t, n: t * N + n
     expected = [
         [flat(0, 0), flat(1, 0), -1],           # episode shorter than L
@@ -86,18 +86,22 @@ def test_sequences_cut_at_episode_boundaries_and_pad():
 def test_sequences_drop_invalid_tail_steps():
     done = np.array([[0], [1], [0], [0]], bool)
     valid = np.array([[1], [1], [0], [0]], bool)
-    idx, mask = trajectory.sequences(done, valid, 4)
+    idx, mask = trajectory.cut_sequences(done, valid, 4)
     np.testing.assert_array_equal(np.where(mask, idx, -1), [[0, 1, -1, -1]])
 
 
-def test_to_sequences_takes_each_sequences_stored_first_state():
+def test_gathered_batch_takes_each_sequences_stored_first_state():
     T, N = 4, 1
     done = np.array([[0], [1], [0], [0]], bool)
     state = np.arange(T * N * 2, dtype=np.float32).reshape(T, N, 2)
-    rollout = {"terminated": done, "truncated": np.zeros_like(done), "valid": np.ones_like(done),
-               "state": state}
+    zeros = np.zeros((T, N), np.float32)
     obs = np.arange(T, dtype=np.float32).reshape(T, N, 1)
-    batch = to_sequences(rollout, {"obs": obs}, 3)
-    np.testing.assert_array_equal(batch["state0"], [state[0, 0], state[2, 0]])
-    np.testing.assert_array_equal(batch["obs"][..., 0], [[0, 1, 0], [2, 3, 0]])
-    np.testing.assert_array_equal(batch["mask"], [[1, 1, 0], [1, 1, 0]])
+    rollout = Rollout(obs=obs, state=state, action=zeros, logp=zeros, value=zeros, reward=zeros,
+                      terminated=done, truncated=np.zeros_like(done), final_value=zeros,
+                      valid=np.ones_like(done), last_value=np.zeros(N, np.float32))
+    batch = SequenceBatch.gather(rollout, 3, ret=obs[..., 0] * 10)
+    np.testing.assert_array_equal(batch.state0, [state[0, 0], state[2, 0]])
+    np.testing.assert_array_equal(batch.obs[..., 0], [[0, 1, 0], [2, 3, 0]])
+    np.testing.assert_array_equal(batch.ret, [[0, 10, 0], [20, 30, 0]])
+    np.testing.assert_array_equal(batch.mask, [[1, 1, 0], [1, 1, 0]])
+    assert len(batch) == 2 and set(batch.arrays()) == {"obs", "action", "mask", "state0", "ret"}

@@ -1,10 +1,20 @@
-"""Policy-gradient algorithms: each turns a rollout into a batch of masked sequences and updates."""
+"""Policy-gradient algorithms: each turns a ``Rollout`` into a ``SequenceBatch`` and updates on it.
+
+``Algorithm`` holds what PPO and REINFORCE share: building the optimizer, gathering the
+batch, compiling the update once, and refusing a non-finite update. A subclass says what
+it trains on (``targets``), how its compiled update is built (``compile``) and called
+(``call``), and which metrics it returns.
+"""
 from __future__ import annotations
 
+from typing import Any, Callable
+
+import keras
 import numpy as np
 import tensorflow as tf
 
-from derl_rnn import trajectory
+from derl_rnn.config import TrainConfig
+from derl_rnn.data import Rollout, SequenceBatch
 from derl_rnn.policy import ActorCritic
 
 
@@ -13,35 +23,25 @@ def masked_mean(x: tf.Tensor, mask: tf.Tensor) -> tf.Tensor:
     return tf.reduce_sum(x * mask) / tf.maximum(tf.reduce_sum(mask), 1.0)
 
 
-def successors(rollout: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    """(done, the value of every step's successor) that both returns estimators start from."""
-    done = rollout["terminated"] | rollout["truncated"]
-    return done, trajectory.next_values(rollout["value"], rollout["last_value"], done,
-                                        rollout["truncated"], rollout["final_value"])
+def check_shapes(mask: tf.Tensor, **tensors: tf.Tensor) -> None:
+    """Every per-step tensor has the mask's (S, L) shape: an (S, L, 1) against an (S, L) would
+    broadcast to (S, L, L) and give a wrong loss without an error."""
+    for name, t in tensors.items():
+        if t.shape.rank != mask.shape.rank or not t.shape.is_compatible_with(mask.shape):
+            raise ValueError(f"{name} has shape {t.shape}, the mask {mask.shape}: per-step terms must match it")
 
 
-def to_sequences(rollout: dict[str, np.ndarray], per_step: dict[str, np.ndarray],
-                 seq_len: int) -> dict[str, np.ndarray]:
-    """Gather per-step arrays (T, N, ...) into (S, L, ...) sequences with their mask and first state."""
-    idx, mask = trajectory.sequences(rollout["terminated"] | rollout["truncated"], rollout["valid"], seq_len)
-    flat = lambda a: a.reshape((a.shape[0] * a.shape[1],) + a.shape[2:])
-    batch = {k: flat(v)[idx] for k, v in per_step.items()}
-    batch["state0"] = flat(rollout["state"])[idx[:, 0]]
-    batch["mask"] = mask.astype(np.float32)
-    return batch
-
-
-def batch_signature(batch: dict[str, np.ndarray]) -> dict[str, tf.TensorSpec]:
+def batch_signature(arrays: dict[str, np.ndarray]) -> dict[str, tf.TensorSpec]:
     """A free number of sequences, so a new rollout never retraces the update; the sequence
     length stays static, so XLA knows the trip count of the loop over it."""
-    return {k: tf.TensorSpec((None,) + v.shape[1:], tf.as_dtype(v.dtype)) for k, v in batch.items()}
+    return {k: tf.TensorSpec((None,) + v.shape[1:], tf.as_dtype(v.dtype)) for k, v in arrays.items()}
 
 
-def policy_terms(policy: ActorCritic, batch: dict[str, tf.Tensor]) -> tuple[tf.Tensor, tf.Tensor, tf.Tensor]:
+def policy_terms(policy: ActorCritic, batch: SequenceBatch) -> tuple[tf.Tensor, tf.Tensor, tf.Tensor]:
     """Log-prob of the taken actions, entropy and value along every sequence step."""
-    params, values = policy.sequences(batch["obs"], batch["state0"])
+    params, values = policy.forward_sequences(batch.obs, batch.state0)
     dist = policy.dist(params)
-    return dist.log_prob(batch["action"]), dist.entropy(), values
+    return dist.log_prob(batch.action), dist.entropy(), values
 
 
 def check_finite(metrics: dict[str, float], where: str) -> None:
@@ -50,3 +50,50 @@ def check_finite(metrics: dict[str, float], where: str) -> None:
     if bad:
         raise FloatingPointError(f"non-finite {', '.join(bad)} in {where}; the update was "
                                  "stopped and no checkpoint was written after it")
+
+
+class Algorithm:
+    """The shared half of an algorithm; see the module docstring for what a subclass adds."""
+
+    name: str
+    metrics: tuple[str, ...]
+    collects_episodes = False  # True: each env plays one episode per update, from a fresh reset
+
+    def __init__(self, policy: ActorCritic, cfg: TrainConfig):
+        self.policy, self.cfg = policy, cfg
+        self.optimizer = self.make_optimizer()
+        self.optimizer.build(policy.trainable_variables)
+        self._train: Callable | None = None
+
+    def make_optimizer(self) -> keras.optimizers.Optimizer:
+        raise NotImplementedError
+
+    def targets(self, rollout: Rollout) -> dict[str, np.ndarray]:
+        """(T, N) per-step training targets (returns, advantages, ...) of a rollout."""
+        raise NotImplementedError
+
+    def compile(self, arrays: dict[str, np.ndarray]) -> Callable:
+        """The update as one tf.function over the batch's arrays (and what ``call`` adds)."""
+        raise NotImplementedError
+
+    def call(self, train: Callable, batch: SequenceBatch, progress: float, rng: np.random.Generator) -> tf.Tensor:
+        """Run the compiled update on ``batch`` -> its metrics, in ``self.metrics`` order."""
+        return train(batch.arrays())
+
+    def diagnostics(self, batch: SequenceBatch) -> dict[str, float]:
+        """Metrics computed outside the compiled update."""
+        return {}
+
+    def prepare(self, rollout: Rollout) -> SequenceBatch:
+        return SequenceBatch.gather(rollout, self.cfg.seq_len, **self.targets(rollout))
+
+    def update(self, batch: SequenceBatch, progress: float, rng: np.random.Generator) -> dict[str, Any]:
+        """One update on ``batch``; ``progress`` in [0, 1) is the share of training done."""
+        if self._train is None:
+            self._train = self.compile(batch.arrays())
+        values = self.call(self._train, batch, progress, rng).numpy()
+        metrics = dict(zip(self.metrics, map(float, values)))
+        check_finite(metrics, f"the {self.name} update")
+        metrics.update(self.diagnostics(batch))
+        metrics["lr"] = float(self.optimizer.learning_rate.numpy())
+        return metrics

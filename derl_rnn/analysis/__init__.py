@@ -1,4 +1,4 @@
-"""Looking inside trained policies, and running the studies that train them.
+"""Looking inside trained policies (the studies that train them are in ``derl_rnn.studies``).
 
 Every function works on any saved run folder (``derl_rnn.checkpoint.load_policy``)
 and every plot is drawn on a bare ``matplotlib.figure.Figure`` (Agg, no display):
@@ -7,7 +7,5 @@ and every plot is drawn on a bare ``matplotlib.figure.Figure`` (Agg, no display)
   observations, carried inner state, clipped actions), and batched probes of it;
 - ``failures``: the report's failure-rate protocol; ``render``: frames of an episode;
 - ``portraits``, ``responses``, ``activations``, ``cell_drawing``: report figs. 8-12;
-- ``curves``: learning curves over seeds from progress.csv or TensorBoard events;
-- ``sweep``: the launcher every experiment trains through; ``experiment``: their
-  shared command line and settings.
+- ``curves``: learning curves over seeds from progress.csv or TensorBoard events.
 """

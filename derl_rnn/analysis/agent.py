@@ -7,13 +7,13 @@ those three things in one place, and ``rollout`` records what happens.
 """
 from __future__ import annotations
 
-from types import SimpleNamespace
 
 import gymnasium as gym
 import numpy as np
 import tensorflow as tf
 
 from derl_rnn.checkpoint import load_policy
+from derl_rnn.config import TrainConfig
 from derl_rnn.envs import ObsNormalizer, make_env, parse_mask
 from derl_rnn.policy import ActorCritic
 
@@ -21,7 +21,7 @@ from derl_rnn.policy import ActorCritic
 class Agent:
     """A policy, its normalisation statistics and its config; acts in one env at a time."""
 
-    def __init__(self, policy: ActorCritic, obs_norm: ObsNormalizer, cfg: SimpleNamespace,
+    def __init__(self, policy: ActorCritic, obs_norm: ObsNormalizer, cfg: TrainConfig,
                  deterministic: bool = True, seed: int = 0):
         self.policy, self.obs_norm, self.cfg = policy, obs_norm, cfg
         self.generator = tf.random.Generator.from_seed(seed)

@@ -10,10 +10,8 @@ weight. The effective decay rate is 1/tau_i + f_i.
 sigma is Hasani et al.'s sigmoid by default (kind "ltc"): f_i in (0, 1), so the
 decay rate stays positive and x_i is pulled towards f A / (1/tau + f), between 0
 and A_i, for any weights. The report's tanh (kind "ltc_tanh") lets the rate turn
-negative where f_i < -1/tau_i, and there x_i grows: measured on InvertedPendulum-v5
-(PPO, 16 units, 100k steps), neurons of the tanh cell ran away to |x| of 5-10 with
-|A| <= 1 and the policy reached a mean episode length of 103, where the sigmoid
-cell reached 414 at the same settings and 1000 at lr 1e-3.
+negative where f_i < -1/tau_i, and there x_i grows: the README's results show what
+that does to training.
 
 Semi-implicit step (Hasani et al.'s fused solver): x <- (x + h f A) / (1 + h (1/tau + f)).
 Its denominator is >= 1 - h + h/tau > 0 for h <= 1, so it never divides by zero

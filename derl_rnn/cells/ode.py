@@ -24,22 +24,22 @@ Gradients (``grad``):
 
 The weights go in as explicit tensors (``params``), never captured by closure:
 inside ``keras.layers.RNN`` under ``tf.function`` a custom gradient that closes
-over variables fails to build its backward pass (see DESIGN.md).
+over variables fails to build its backward pass ("... in list of internal_captures
+but not in internal_capture_to_output").
 """
 from __future__ import annotations
 
 import dataclasses
 import functools
 import numbers
-from typing import Callable, Optional, Sequence
+from typing import Any, Callable, Optional, Sequence
 
 import keras
 import tensorflow as tf
 import tensorflow_probability as tfp
 from keras import ops
 
-SOLVERS = ("euler", "rk4", "semi_implicit", "dopri")
-GRADS = ("bptt", "adjoint")
+from derl_rnn.config import OdeOptions
 
 Params = Sequence[tf.Tensor]
 # f(x, u, params) -> dx/dt; must use only its arguments (no captured weights).
@@ -47,43 +47,6 @@ Dynamics = Callable[[tf.Tensor, tf.Tensor, Params], tf.Tensor]
 # step(x, u, params, h) -> x after one sub-step of size h.
 Step = Callable[[tf.Tensor, tf.Tensor, Params, float], tf.Tensor]
 _Deriv = Callable[[list], list]
-
-
-@dataclasses.dataclass(frozen=True)
-class OdeOptions:
-    """How a cell integrates over one env step; validated on construction."""
-
-    solver: str = "rk4"
-    unfolds: int = 6
-    grad: str = "bptt"
-    rtol: float = 1e-3
-    atol: float = 1e-3
-    dt: float = 1.0
-
-    def __post_init__(self) -> None:
-        if self.solver not in SOLVERS:
-            raise ValueError(f"unknown solver {self.solver!r}; choose from {', '.join(SOLVERS)}")
-        if isinstance(self.unfolds, bool) or not isinstance(self.unfolds, numbers.Integral) or self.unfolds < 1:
-            raise ValueError(f"unfolds must be an int >= 1, got {self.unfolds!r}")
-        if self.grad not in GRADS:
-            raise ValueError(f"unknown grad {self.grad!r}; choose from {', '.join(GRADS)}")
-        for name in ("rtol", "atol", "dt"):
-            value = getattr(self, name)
-            if not isinstance(value, numbers.Real) or isinstance(value, bool) or not value > 0:
-                raise ValueError(f"{name} must be a number > 0, got {value!r}")
-        if self.solver == "semi_implicit" and self.grad == "adjoint":
-            raise ValueError(
-                "grad 'adjoint' needs solver euler, rk4 or dopri; "
-                "'semi_implicit' is not the flow of an ODE, so it has no continuous adjoint"
-            )
-        for name, kind in (("unfolds", int), ("rtol", float), ("atol", float), ("dt", float)):
-            object.__setattr__(self, name, kind(getattr(self, name)))  # numpy scalars -> JSON-able config
-
-    @property
-    def xla_differentiable(self) -> bool:
-        """Whether jit_compile=True can build the backward pass: not for dopri+bptt,
-        whose TFP loop has no iteration bound for XLA to size its stacks by."""
-        return not (self.solver == "dopri" and self.grad == "bptt")
 
 
 def _axpy(s: list, h: float, k: list) -> list:
@@ -217,22 +180,14 @@ class OdeCell(keras.layers.Layer):
 
     semi_implicit_step: Optional[Step] = None
 
-    def __init__(
-        self,
-        units: int,
-        solver: str = "rk4",
-        unfolds: int = 6,
-        grad: str = "bptt",
-        rtol: float = 1e-3,
-        atol: float = 1e-3,
-        dt: float = 1.0,
-        **kwargs,
-    ) -> None:
+    def __init__(self, units: int, **kwargs: Any) -> None:
+        """``kwargs``: ``OdeOptions`` fields (solver, unfolds, grad, rtol, atol, dt), the rest for Keras."""
+        option_names = {f.name for f in dataclasses.fields(OdeOptions)}
+        self.options = OdeOptions(**{k: kwargs.pop(k) for k in option_names & set(kwargs)})
         super().__init__(**kwargs)
         if isinstance(units, bool) or not isinstance(units, numbers.Integral) or units < 1:
             raise ValueError(f"units must be an int >= 1, got {units!r}")
-        self.options = OdeOptions(solver, unfolds, grad, rtol, atol, dt)
-        if solver == "semi_implicit" and self.semi_implicit_step is None:
+        if self.options.solver == "semi_implicit" and self.semi_implicit_step is None:
             raise ValueError(f"solver 'semi_implicit' is only defined for the LTC cell, not {type(self).__name__}")
         self.units = self.state_size = self.output_size = int(units)
 

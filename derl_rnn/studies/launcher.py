@@ -1,7 +1,7 @@
 """The launcher every experiment trains through: runs in parallel processes, restartable.
 
 Each run is ``python -m derl_rnn.run FLAGS --logdir ROOT --run-name NAME`` in its own
-process (TensorFlow keeps per-process state, and a crash stays in its run), with
+process, its flags made from its config (``cli.to_argv``) (TensorFlow keeps per-process state, and a crash stays in its run), with
 its output in ``ROOT/NAME.log``. Launching the same sweep again is always safe:
 
 - a finished run (its checkpoint's step has reached the requested total) is skipped;
@@ -20,26 +20,23 @@ import sys
 import time
 
 from derl_rnn import checkpoint
-from derl_rnn.run import parse
+from derl_rnn.cli import to_argv
+from derl_rnn.config import TrainConfig
 
 
 @dataclasses.dataclass(frozen=True)
 class RunSpec:
-    """One training run: its folder name under the sweep's root and its ``derl_rnn.run`` flags
-    (without --logdir and --run-name)."""
+    """One training run: its folder name under the sweep's root and its config (whose
+    ``logdir`` and ``run_name`` the launcher sets)."""
 
     name: str
-    flags: tuple[str, ...]
-
-    @property
-    def total_steps(self) -> int:
-        return parse(list(self.flags))[0].total_steps
+    config: TrainConfig
 
 
 def plan(spec: RunSpec, root: str) -> list[str] | None:
     """The ``derl_rnn.run`` arguments that bring ``spec`` to its total, or None when it is finished."""
     run_dir = os.path.join(root, spec.name)
-    total = spec.total_steps
+    total = spec.config.total_steps
     if checkpoint.is_run(run_dir):
         if checkpoint.read_info(run_dir)["step"] >= total:  # the checkpoint, not the log, says done
             return None
@@ -47,7 +44,7 @@ def plan(spec: RunSpec, root: str) -> list[str] | None:
         return ["--resume", run_dir, *more]
     if os.path.exists(run_dir):  # killed before its first checkpoint
         shutil.rmtree(run_dir)
-    return [*spec.flags, "--logdir", root, "--run-name", spec.name]
+    return to_argv(dataclasses.replace(spec.config, logdir=root, run_name=spec.name))
 
 
 def _run(spec: RunSpec, root: str, args: list[str]) -> int:

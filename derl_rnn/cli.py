@@ -1,0 +1,107 @@
+"""Command lines derived from the config dataclasses: one flag per field, its help and default.
+
+Shared by ``derl_rnn.run``, ``derl_rnn.evaluate`` and the experiment scripts, and by the
+launcher, which turns a config back into flags. Errors are one line with exit status 2.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from typing import Any
+
+from derl_rnn.config import ALGS, CONFIGS, POLICY_KINDS, OdeOptions, TrainConfig, flag_name
+
+
+def str2bool(text: str) -> bool:
+    value = {"true": True, "1": True, "yes": True, "false": False, "0": False, "no": False}.get(text.lower())
+    if value is None:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a boolean (true/false)")
+    return value
+
+
+def positive_int(text: str) -> int:
+    if not text.isdigit() or int(text) < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number >= 1")
+    return int(text)
+
+
+class Parser(argparse.ArgumentParser):
+    def error(self, message: str):
+        """One line, exit status 2."""
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def config_fields(cls: type[TrainConfig]) -> list[tuple[dataclasses.Field, bool]]:
+    """Every flag-bearing field, as (field, belongs to OdeOptions), in the order --help shows them."""
+    own = [(f, False) for f in dataclasses.fields(cls) if f.name != "ode"]
+    return own + [(f, True) for f in dataclasses.fields(OdeOptions)]
+
+
+_METAVARS = {bool: "BOOL", int: "N", float: "X", str: "TEXT"}
+
+
+def _help(field: dataclasses.Field) -> str:
+    meta, text = field.metadata, field.metadata["help"]
+    if meta.get("choices"):
+        text += f" {{{', '.join(meta['choices'])}}}"
+    return text + " (default: %(default)s)"
+
+
+def add_config_flags(p: argparse.ArgumentParser, cls: type[TrainConfig], policy: str | None,
+                     suppress: bool = False) -> None:
+    """One flag per field; the defaults shown are those of ``cls`` for ``policy``."""
+    defaults = cls(**({"policy": policy} if policy in POLICY_KINDS else {}))  # a bad one fails when parsed
+    for field, is_ode in config_fields(cls):
+        default = getattr(defaults.ode if is_ode else defaults, field.name)
+        kind = field.metadata["kind"]
+        kw: dict[str, Any] = {} if suppress else {"default": default}
+        p.add_argument(flag_name(field), dest=field.name, type=str2bool if kind is bool else kind,
+                       metavar=_METAVARS[kind], help=_help(field), **kw)
+
+
+def parse_config(argv: list[str], prog: str = "python -m derl_rnn.run") -> tuple[TrainConfig, set[str], str]:
+    """-> (the config, names of the flags given explicitly, the --resume folder or '').
+    Bad values: one line, exit status 2."""
+    pre = Parser(add_help=False)
+    pre.add_argument("--alg", default="ppo")
+    pre.add_argument("--policy")
+    known = pre.parse_known_args(argv)[0]
+    if known.alg not in ALGS:
+        Parser(prog=prog).error(f"--alg {known.alg!r} is unknown; choose from {', '.join(ALGS)}")
+    cls = CONFIGS[known.alg]
+    full, bare = build_parser(cls, known.policy, prog), build_parser(cls, known.policy, prog, suppress=True)
+    args = full.parse_args(argv)
+    given = set(vars(bare.parse_args(argv)))
+    values = {f.name: getattr(args, f.name) for f, _ in config_fields(cls)}
+    ode_names = {f.name for f in dataclasses.fields(OdeOptions)}
+    try:
+        ode = OdeOptions(**{k: v for k, v in values.items() if k in ode_names})
+        cfg = cls(**{k: v for k, v in values.items() if k not in ode_names}, ode=ode)
+    except ValueError as e:
+        full.error(str(e))
+    return cfg, given, args.resume
+
+
+def build_parser(cls: type[TrainConfig], policy: str | None = None, prog: str = "python -m derl_rnn.run",
+                 suppress: bool = False) -> Parser:
+    p = Parser(prog=prog, description="Train a policy; every flag is a field of derl_rnn.config."
+               f"{cls.__name__} (the defaults shown are those of this --alg and --policy).",
+               argument_default=argparse.SUPPRESS if suppress else None)
+    p.add_argument("--alg", choices=ALGS, help="algorithm (default: %(default)s)",
+                   **({} if suppress else {"default": cls.alg}))
+    p.add_argument("--resume", metavar="RUN_DIR", **({} if suppress else {"default": ""}),
+                   help="continue RUN_DIR from its last checkpoint; only --total-steps may be given with it")
+    add_config_flags(p, cls, policy, suppress)
+    return p
+
+
+def to_argv(cfg: TrainConfig) -> list[str]:
+    """Flags that make ``parse_config`` rebuild ``cfg``: every field that differs from its default."""
+    defaults = type(cfg)(policy=cfg.policy)
+    argv = ["--alg", cfg.alg, "--policy", cfg.policy]
+    for field, is_ode in config_fields(type(cfg)):
+        ours, theirs = ((cfg.ode, defaults.ode) if is_ode else (cfg, defaults))
+        value = getattr(ours, field.name)
+        if field.name != "policy" and value != getattr(theirs, field.name):
+            argv += [flag_name(field), str(value).lower() if isinstance(value, bool) else str(value)]
+    return argv

@@ -1,0 +1,228 @@
+"""Every setting of a training run, typed and documented in one place, without TensorFlow.
+
+A run is described by one dataclass: ``PPOConfig`` or ``ReinforceConfig``, both a
+``TrainConfig`` (env, policy, run folder) with the ODE cells' ``OdeOptions`` inside.
+Each field carries its help text and its bounds in its metadata; the command line
+(``derl_rnn.cli``), ``--help``, ``config.json``, the launcher and the experiments all
+derive from these classes, and construction validates every value (``ValueError``
+naming the flag, the value and what is allowed).
+
+    from derl_rnn.config import PPOConfig
+    cfg = PPOConfig(policy="ltc")          # ODE cells: 16 units and lr 1e-3 unless given
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import numbers
+from typing import Any, ClassVar, Optional
+
+# Names of the choices, here so that the command line can check them before TensorFlow loads;
+# derl_rnn.cells and derl_rnn.envs implement exactly these.
+ODE_CELLS = ("ltc", "ltc_tanh", "ctrnn", "node", "rnnode")
+CELL_KINDS = ("gru", "lstm", *ODE_CELLS)
+POLICY_KINDS = ("mlp", *CELL_KINDS)
+SOLVERS = ("euler", "rk4", "semi_implicit", "dopri")
+GRADS = ("bptt", "adjoint")
+REWARDS = ("env", "cartpole-report")
+
+
+def option(default: Any, help: str, *, low: float | None = None, low_open: bool = False,
+           high: float | None = None, choices: tuple[str, ...] | None = None, flag: str | None = None,
+           kind: type | None = None) -> Any:
+    """A dataclass field with its help text and bounds: ``low`` (inclusive, or exclusive with
+    ``low_open``), ``high`` (inclusive), ``choices``; ``flag`` when the flag is not the field's name;
+    ``kind`` when the default (None: the policy's default) does not show the type."""
+    meta = {"help": help, "low": low, "low_open": low_open, "high": high, "choices": choices, "flag": flag,
+            "kind": kind or type(default)}
+    return dataclasses.field(default=default, metadata=meta)
+
+
+def flag_name(field: dataclasses.Field) -> str:
+    return "--" + (field.metadata.get("flag") or field.name.replace("_", "-"))
+
+
+def _check(obj: Any) -> None:
+    """Types and bounds of every field of a config dataclass, from its metadata."""
+    for f in dataclasses.fields(obj):
+        value, meta, name = getattr(obj, f.name), f.metadata, flag_name(f)
+        kind = meta.get("kind", type(f.default))
+        if kind is bool:
+            if not isinstance(value, bool):
+                raise ValueError(f"{name} must be true or false, got {value!r}")
+            continue
+        if kind in (int, float):
+            integral = kind is int
+            if isinstance(value, bool) or not isinstance(value, numbers.Integral if integral else numbers.Real):
+                raise ValueError(f"{name} must be {'a whole number' if integral else 'a number'}, got {value!r}")
+            value = kind(value)
+            object.__setattr__(obj, f.name, value)  # numpy scalars -> plain, JSON-able numbers
+            if not math.isfinite(value):
+                raise ValueError(f"{name} must be finite, got {value}")
+            low, high = meta.get("low"), meta.get("high")
+            if low is not None and (value <= low if meta.get("low_open") else value < low):
+                raise ValueError(f"{name} must be {'>' if meta.get('low_open') else '>='} {low:g}, got {value:g}")
+            if high is not None and value > high:
+                raise ValueError(f"{name} must be <= {high:g}, got {value:g}")
+        choices = meta.get("choices")
+        if choices and value not in choices:
+            raise ValueError(f"{name} {value!r} is unknown; choose from {', '.join(choices)}")
+
+
+@dataclasses.dataclass(frozen=True)
+class OdeOptions:
+    """How a continuous-time cell integrates over one env step (ignored by mlp, gru and lstm)."""
+
+    solver: str = option("rk4", "ODE solver: fixed-step euler/rk4, the LTC's fused semi_implicit, or adaptive "
+                         "dopri", choices=SOLVERS)
+    unfolds: int = option(6, "solver sub-steps per env step (dopri: sets its first step, dt/unfolds)", low=1)
+    grad: str = option("bptt", "gradient through the solver: bptt (autodiff) or adjoint (constant memory)",
+                       choices=GRADS)
+    rtol: float = option(1e-3, "dopri's relative tolerance", low=0, low_open=True)
+    atol: float = option(1e-3, "dopri's absolute tolerance", low=0, low_open=True)
+    dt: float = option(1.0, "length of one env step in the cells' time", low=0, low_open=True, flag="cell-dt")
+
+    def __post_init__(self) -> None:
+        _check(self)
+        if self.solver == "semi_implicit" and self.grad == "adjoint":
+            raise ValueError("--grad adjoint needs --solver euler, rk4 or dopri; 'semi_implicit' is not the "
+                             "flow of an ODE, so it has no continuous adjoint")
+
+    @property
+    def xla_differentiable(self) -> bool:
+        """Whether jit_compile=True can build the backward pass: not for dopri+bptt,
+        whose TFP loop has no iteration bound for XLA to size its stacks by."""
+        return not (self.solver == "dopri" and self.grad == "bptt")
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """What every algorithm shares: the env, the policy, the run folder, logging and checkpoints.
+
+    ``units`` and ``lr`` left at None take the policy's default from ``POLICY_DEFAULTS``
+    (policy kind -> values, "*" for every other kind)."""
+
+    alg: ClassVar[str]
+    needs_critic: ClassVar[bool] = True
+    POLICY_DEFAULTS: ClassVar[dict[str, dict[str, Any]]] = {"*": {"units": 64, "lr": 3e-4}}
+
+    env: str = option("InvertedPendulum-v5", "gymnasium id, or 'module:EnvName-v0' for your own registered env")
+    policy: str = option("mlp", "actor network: mlp, gru, lstm or an ODE cell", choices=POLICY_KINDS)
+    critic: str = option("same", "critic network: same (the actor's kind, own weights), none, or a policy kind",
+                         choices=("same", "none", *POLICY_KINDS))
+    units: Optional[int] = option(None, "width (MLP: two layers of it)", low=1, kind=int)
+    num_envs: int = option(16, "envs in the vector env", low=1)
+    asynchronous: bool = option(False, "step the envs in subprocesses")
+    total_steps: int = option(150_000, "env steps to train for", low=1)
+    steps_per_env: int = option(128, "rollout length per env and update", low=1)
+    seq_len: int = option(1, "L: 1 = inner states fed back as observations (the report); >1 = truncated BPTT "
+                          "over chunks of L from each chunk's stored first state (the blog)", low=1)
+    seed: int = option(0, "seeds envs, weights, action sampling and minibatch shuffling", low=0)
+    logdir: str = option("runs", "parent folder of run folders")
+    run_name: str = option("", "run folder name under --logdir ('' = env-alg-policy-sSEED-time)")
+    save_every: int = option(1, "checkpoint every N updates (and at the end)", low=1)
+    norm_obs: bool = option(True, "running observation normalisation (its statistics are checkpointed)")
+    norm_reward: bool = option(False, "divide rewards by the running std of the discounted return")
+    mask_obs: str = option("", "observation indices to zero, e.g. 2,3 hides the cart-pole's velocities")
+    reward: str = option("env", "env, or cartpole-report: -2 on failure, else 1 - q*u^2", choices=REWARDS)
+    control_penalty: float = option(0.2, "q of the cart-pole-report reward", low=0)
+    lr: Optional[float] = option(None, "learning rate", low=0, low_open=True, kind=float)
+    gamma: float = option(0.99, "discount factor of the returns", low=0, high=1)
+    ent_coef: float = option(0.0, "entropy bonus coefficient", low=0)
+    jit: bool = option(True, "XLA-compile the act step and the update (not the update of dopri + bptt)")
+    ode: OdeOptions = dataclasses.field(default_factory=OdeOptions, metadata={"help": "ODE cell options"})
+
+    def __post_init__(self) -> None:
+        defaults = {**self.POLICY_DEFAULTS["*"], **self.POLICY_DEFAULTS.get(self.policy, {})}
+        for name, value in defaults.items():
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, value)
+        _check(self)
+        if self.critic == "none" and self.needs_critic:
+            raise ValueError(f"--critic none is not allowed with --alg {self.alg} (it needs a value function)")
+        if not isinstance(self.ode, OdeOptions):
+            raise ValueError(f"ode must be OdeOptions, got {type(self.ode).__name__}")
+
+    @property
+    def actor_critic(self) -> tuple[str, str]:
+        """(actor kind, critic kind) with 'same' resolved."""
+        return self.policy, self.policy if self.critic == "same" else self.critic
+
+    def to_dict(self) -> dict[str, Any]:
+        """What ``config.json`` holds: every field, the algorithm's name first."""
+        return {"alg": self.alg, **dataclasses.asdict(self)}
+
+
+
+
+@dataclasses.dataclass(frozen=True)
+class PPOConfig(TrainConfig):
+    """PPO-Clip: the usual continuous-control settings (CleanRL/DERL), 2048 steps per rollout."""
+
+    alg: ClassVar[str] = "ppo"
+    # the report's 16 neurons; the ODE cells learn faster at 1e-3 than at 3e-4
+    POLICY_DEFAULTS: ClassVar[dict[str, dict[str, Any]]] = {
+        "*": {"units": 64, "lr": 3e-4}, **{kind: {"units": 16, "lr": 1e-3} for kind in ODE_CELLS}}
+
+    norm_reward: bool = option(True, "divide rewards by the running std of the discounted return")
+    adam_eps: float = option(1e-5, "Adam's epsilon", low=0, low_open=True)
+    anneal_lr: bool = option(True, "anneal the learning rate linearly to 0")
+    gae_lambda: float = option(0.95, "GAE lambda (1 = Monte-Carlo advantages)", low=0, high=1)
+    epochs: int = option(10, "passes over each rollout", low=1)
+    minibatches: int = option(32, "minibatches of whole sequences per epoch", low=1)
+    clip: float = option(0.2, "PPO-Clip range of the probability ratio (and of the value change)",
+                         low=0, low_open=True)
+    clip_vloss: bool = option(True, "clip the value loss as the surrogate is clipped")
+    vf_coef: float = option(0.5, "value-loss coefficient", low=0)
+    max_grad_norm: float = option(0.5, "global-norm gradient clipping", low=0, low_open=True)
+
+
+@dataclasses.dataclass(frozen=True)
+class ReinforceConfig(TrainConfig):
+    """Masked REINFORCE with the blog's settings: Acrobot, GRU 16, sequences of 10, one episode per
+    update, RMSProp 0.01 decayed x0.9 every 1000 updates."""
+
+    alg: ClassVar[str] = "reinforce"
+    needs_critic: ClassVar[bool] = False
+    POLICY_DEFAULTS: ClassVar[dict[str, dict[str, Any]]] = {"*": {"units": 16, "lr": 0.01}}
+
+    env: str = option("Acrobot-v1", "gymnasium id, or 'module:EnvName-v0' for your own registered env")
+    policy: str = option("gru", "actor network: mlp, gru, lstm or an ODE cell", choices=POLICY_KINDS)
+    critic: str = option("none", "critic network: none, same (the actor's kind, own weights), or a policy kind",
+                         choices=("same", "none", *POLICY_KINDS))
+    num_envs: int = option(1, "envs in the vector env; each plays one episode per update", low=1)
+    total_steps: int = option(500_000, "env steps to train for", low=1)
+    steps_per_env: int = option(500, "the cap on one episode's length", low=1)
+    seq_len: int = option(10, "L: the length of the masked sequences an episode is cut into", low=1)
+    save_every: int = option(10, "checkpoint every N updates (and at the end)", low=1)
+    norm_obs: bool = option(False, "running observation normalisation (its statistics are checkpointed)")
+    lr_decay: float = option(0.9, "learning-rate factor every --lr-decay-every updates", low=0)
+    lr_decay_every: int = option(1000, "updates between learning-rate decays", low=1)
+    gamma: float = option(1.0, "discount factor of the returns", low=0, high=1)
+    ent_coef: float = option(0.01, "entropy bonus coefficient", low=0)
+    clip_norm: float = option(5.0, "per-tensor gradient clip-by-norm", low=0, low_open=True)
+
+
+CONFIGS: dict[str, type[TrainConfig]] = {c.alg: c for c in (PPOConfig, ReinforceConfig)}
+ALGS = tuple(CONFIGS)
+
+
+def from_dict(values: dict[str, Any], source: str = "config") -> TrainConfig:
+    """A config from ``to_dict``'s form, or from the flat ``config.json`` of earlier versions
+    (ODE options beside the rest, a ``resume`` entry); fields it lacks take their defaults."""
+    values = dict(values)
+    alg = values.pop("alg", "ppo")
+    if alg not in CONFIGS:
+        raise ValueError(f"{source}: alg {alg!r} is unknown; choose from {', '.join(ALGS)}")
+    cls = CONFIGS[alg]
+    values.pop("resume", None)  # earlier versions kept the command-line --resume in the config
+    ode = dict(values.pop("ode", {}))
+    for f in dataclasses.fields(OdeOptions):
+        old = "cell_dt" if f.name == "dt" else f.name
+        if old in values:
+            ode[f.name] = values.pop(old)
+    known = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(values) - known)
+    if unknown:
+        raise ValueError(f"{source}: unknown setting {unknown[0]!r} for --alg {alg}")
+    return cls(**values, ode=OdeOptions(**ode))

@@ -1,0 +1,79 @@
+"""The data that flows between the stages: the runner's ``Rollout`` and the ``SequenceBatch`` an
+algorithm trains on.
+
+Runner -> ``Rollout`` (time-major (T, N) arrays of one collection) -> an algorithm computes
+its returns and gathers a ``SequenceBatch`` ((S, L) sequences, masked, each with the
+inner state it starts from) -> the compiled update.
+"""
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Optional
+
+import numpy as np
+
+from derl_rnn import trajectory
+
+
+@dataclasses.dataclass
+class Rollout:
+    """``T`` vector steps of ``N`` envs, as the runner collected them."""
+
+    obs: np.ndarray          # (T, N, D) normalised observations the policy saw
+    state: np.ndarray        # (T, N, H) the policy's inner state going into each step (zeros at episode starts)
+    action: np.ndarray       # (T, N) or (T, N, A), as sampled (not clipped)
+    logp: np.ndarray         # (T, N) log-prob of the action
+    value: np.ndarray        # (T, N) critic's value (zeros without a critic)
+    reward: np.ndarray       # (T, N) the training reward, scaled
+    terminated: np.ndarray   # (T, N) bool
+    truncated: np.ndarray    # (T, N) bool: cut by a time limit
+    final_value: np.ndarray  # (T, N) value of the final observation where truncated, else 0
+    valid: np.ndarray        # (T, N) bool: false after an env's episode ended in one-episode-each collection
+    last_value: np.ndarray   # (N,) value of the observation after the last step
+    episodes: list[tuple[float, int]] = dataclasses.field(default_factory=list)  # ended: (env return, length)
+
+    @property
+    def done(self) -> np.ndarray:
+        """(T, N): the episode ended at this step, by termination or truncation."""
+        return self.terminated | self.truncated
+
+    @property
+    def steps(self) -> int:
+        """Real env steps in the rollout."""
+        return int(self.valid.sum())
+
+    def successor_values(self) -> np.ndarray:
+        """(T, N) value of each step's successor: the next stored value, or the final observation's
+        when the episode was truncated (0 where it terminated)."""
+        return trajectory.next_values(self.value, self.last_value, self.done, self.truncated, self.final_value)
+
+
+@dataclasses.dataclass
+class SequenceBatch:
+    """``S`` sequences of length ``L`` cut from a rollout: padded at their ends, never spanning two
+    episodes. The algorithm-specific targets are None where an algorithm does not use them."""
+
+    obs: Any        # (S, L, D)
+    action: Any     # (S, L) or (S, L, A)
+    mask: Any       # (S, L) float: 1 on real steps, 0 on padding
+    state0: Any     # (S, H) the stored inner state at each sequence's first step
+    ret: Any        # (S, L) return targets
+    logp: Optional[Any] = None   # (S, L) log-prob at collection (PPO)
+    value: Optional[Any] = None  # (S, L) value at collection (PPO)
+    adv: Optional[Any] = None    # (S, L) advantages (PPO)
+
+    def __len__(self) -> int:
+        return len(self.mask)
+
+    def arrays(self) -> dict[str, Any]:
+        """The fields that are set, by name (what a compiled update takes)."""
+        return {k: v for k, v in vars(self).items() if v is not None}
+
+    @classmethod
+    def gather(cls, rollout: Rollout, seq_len: int, **per_step: np.ndarray) -> "SequenceBatch":
+        """Gather (T, N, ...) per-step arrays (``obs`` and ``action`` from the rollout, plus
+        ``per_step``) into (S, L, ...) sequences with their mask and first state."""
+        idx, mask = trajectory.cut_sequences(rollout.done, rollout.valid, seq_len)
+        flat = lambda a: a.reshape((a.shape[0] * a.shape[1],) + a.shape[2:])  # noqa: E731
+        arrays = {k: flat(v)[idx] for k, v in {"obs": rollout.obs, "action": rollout.action, **per_step}.items()}
+        return cls(**arrays, mask=mask.astype(np.float32), state0=flat(rollout.state)[idx[:, 0]])

@@ -1,0 +1,78 @@
+"""Every policy kind on the cart-pole and on the cart-pole with its velocities masked, several seeds.
+
+``InvertedPendulum-v5`` with the report's reward, PPO with derl_rnn's defaults for each
+kind (MLP 2x64 and GRU/LSTM 64 at lr 3e-4; the ODE cells 16 units at lr 1e-3, rk4 x6 with BPTT): once with the full
+observation (the recurrent kinds see single steps, L = 1) and once with the velocities
+hidden (``--mask-obs 2,3``; the recurrent kinds train on sequences of L = 8, the MLP on
+single steps as the memoryless reference). Writes ``ROOT/cartpole.png`` and
+``ROOT/masked.png`` (episode length against env steps, mean and range over seeds) and
+``ROOT/every_cell.csv``: per task and kind, seeds that reached a mean length of 950,
+env steps to it per seed, best and final mean length, failures of the final policies in
+the report's protocol (20 x 128 steps) and end-to-end env steps/s.
+
+    python experiments/every_cell.py [--quick | --tiny] [--workers N] [--seeds N] [--kinds ltc,gru]
+"""
+import os
+import sys
+
+import numpy as np
+
+from derl_rnn.analysis.curves import first_reach, plot_curves, read_curve
+from derl_rnn.config import POLICY_KINDS
+from derl_rnn.studies import experiment
+
+TASKS = {"cartpole": dict(), "masked": dict(mask_obs="2,3")}
+
+
+def steps_per_s(run_dir: str) -> float:
+    """End to end, compiling included: the last logged rate since the run began."""
+    x, rate = read_curve(run_dir, "steps_per_s")
+    return float(rate[-1])
+
+
+def summary_row(task: str, kind: str, dirs: list[str], failures: list[int]) -> tuple:
+    curves = [read_curve(d) for d in dirs]
+    reached = [first_reach(x, y, experiment.CONVERGED_LENGTH) for x, y in curves]
+    fmt = lambda values: " / ".join(values)  # noqa: E731
+    return (task, kind, f"{sum(r is not None for r in reached)}/{len(dirs)}",
+            fmt("-" if r is None else str(int(r)) for r in reached),
+            fmt(f"{y.max():.0f}" for _, y in curves), fmt(f"{y[-1]:.0f}" for _, y in curves),
+            fmt(str(f) for f in failures), f"{np.median([steps_per_s(d) for d in dirs]):.0f}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = experiment.parser(__doc__)
+    p.add_argument("--kinds", default=",".join(POLICY_KINDS), help="policy kinds, comma-separated")
+    args = p.parse_args(argv)
+    kinds = [k for k in args.kinds.split(",") if k]
+    bad = [k for k in kinds if k not in POLICY_KINDS]
+    if bad:
+        p.error(f"--kinds {bad[0]!r} is unknown; choose from {', '.join(POLICY_KINDS)}")
+    root = experiment.root(args, __file__)
+    budgets = {"cartpole": experiment.pick(args, 200_000, 20_000, 256),
+               "masked": experiment.pick(args, 400_000, 20_000, 256)}
+    seeds = range(experiment.pick(args, args.seeds, 1, 1))
+    specs = {}
+    for task, extra in TASKS.items():
+        for kind in kinds:
+            seq_len = 8 if task == "masked" and kind != "mlp" else 1
+            specs[(task, kind)] = [experiment.ppo_run(
+                args, f"{task}-{kind}-s{s}", reward="cartpole-report", policy=kind, total_steps=budgets[task],
+                seed=s, seq_len=seq_len, **extra) for s in seeds]
+    groups = experiment.train_groups(args, root, specs)
+    for task in TASKS:
+        print(plot_curves({kind: groups[(task, kind)] for kind in kinds}, os.path.join(root, f"{task}.png"),
+                          threshold=experiment.CONVERGED_LENGTH,
+                          title=f"InvertedPendulum-v5{', velocities masked' if task == 'masked' else ''}: "
+                                "episode length"))
+    runs, eval_steps = experiment.pick(args, (20, 128), (20, 128), (2, 128))
+    rows = [summary_row(task, kind, dirs, [r.total for r in experiment.evaluate_runs(dirs, runs, eval_steps)])
+            for (task, kind), dirs in groups.items() if dirs]
+    experiment.write_table(os.path.join(root, "every_cell.csv"),
+                           ("task", "policy", "reached 950", "steps to 950 per seed", "best mean length",
+                            "final mean length", f"failures in {runs} x {eval_steps}", "steps/s"), rows)
+    return 0 if rows else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
