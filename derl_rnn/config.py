@@ -20,7 +20,7 @@ from typing import Any, ClassVar, Optional
 # Names of the choices, here so that the command line can check them before TensorFlow loads;
 # derl_rnn.cells and derl_rnn.envs implement exactly these.
 ODE_CELLS = ("ltc", "ltc_tanh", "ctrnn", "node", "rnnode")
-CELL_KINDS = ("gru", "lstm", *ODE_CELLS)
+CELL_KINDS = ("gru", "lstm", "cfc", *ODE_CELLS)  # cfc: closed-form continuous-time, no solver
 POLICY_KINDS = ("mlp", *CELL_KINDS)
 SOLVERS = ("euler", "rk4", "semi_implicit", "dopri")
 GRADS = ("bptt", "adjoint")
@@ -71,7 +71,8 @@ def _check(obj: Any) -> None:
 
 @dataclasses.dataclass(frozen=True)
 class OdeOptions:
-    """How a continuous-time cell integrates over one env step (ignored by mlp, gru and lstm)."""
+    """How a continuous-time cell integrates over one env step (ignored by mlp, gru and lstm; cfc, which
+    has no solver, takes only ``dt``)."""
 
     solver: str = option("rk4", "ODE solver: fixed-step euler/rk4, the LTC's fused semi_implicit, or adaptive "
                          "dopri", choices=SOLVERS)
@@ -80,7 +81,8 @@ class OdeOptions:
                        choices=GRADS)
     rtol: float = option(1e-3, "dopri's relative tolerance", low=0, low_open=True)
     atol: float = option(1e-3, "dopri's absolute tolerance", low=0, low_open=True)
-    dt: float = option(1.0, "length of one env step in the cells' time", low=0, low_open=True, flag="cell-dt")
+    dt: float = option(1.0, "length of one env step in the cells' time (cfc: its elapsed time t)", low=0,
+                       low_open=True, flag="cell-dt")
 
     def __post_init__(self) -> None:
         _check(self)
@@ -107,7 +109,7 @@ class TrainConfig:
     POLICY_DEFAULTS: ClassVar[dict[str, dict[str, Any]]] = {"*": {"units": 64, "lr": 3e-4}}
 
     env: str = option("InvertedPendulum-v5", "gymnasium id, or 'module:EnvName-v0' for your own registered env")
-    policy: str = option("mlp", "actor network: mlp, gru, lstm or an ODE cell", choices=POLICY_KINDS)
+    policy: str = option("mlp", "actor network: mlp, gru, lstm, cfc or an ODE cell", choices=POLICY_KINDS)
     critic: str = option("same", "critic network: same (the actor's kind, own weights), none, or a policy kind",
                          choices=("same", "none", *POLICY_KINDS))
     units: Optional[int] = option(None, "width (MLP: two layers of it)", low=1, kind=int)
@@ -187,7 +189,7 @@ class ReinforceConfig(TrainConfig):
     POLICY_DEFAULTS: ClassVar[dict[str, dict[str, Any]]] = {"*": {"units": 16, "lr": 0.01}}
 
     env: str = option("Acrobot-v1", "gymnasium id, or 'module:EnvName-v0' for your own registered env")
-    policy: str = option("gru", "actor network: mlp, gru, lstm or an ODE cell", choices=POLICY_KINDS)
+    policy: str = option("gru", "actor network: mlp, gru, lstm, cfc or an ODE cell", choices=POLICY_KINDS)
     critic: str = option("none", "critic network: none, same (the actor's kind, own weights), or a policy kind",
                          choices=("same", "none", *POLICY_KINDS))
     num_envs: int = option(1, "envs in the vector env; each plays one episode per update", low=1)

@@ -5,7 +5,11 @@ Every cell is a Keras layer usable as ``keras.layers.RNN(cell)``: it has a
 ``(output, new_states)``. The policy flattens whatever state structure a cell
 has into one vector, so any Keras RNN cell plugs in here.
 
-The continuous-time cells (``config.ODE_CELLS``) integrate their ODE over one env
+The closed-form continuous-time cell (cfc) has no solver: it maps a state to the
+state one env step of length ``dt`` later in one pass, so of the options below it
+takes only dt and, like gru and lstm, ignores the rest.
+
+The ODE cells (``config.ODE_CELLS``) integrate their ODE over one env
 step of length ``dt`` as ``OdeOptions`` say: the solver (euler, rk4, semi_implicit
 [LTC only], adaptive dopri), its sub-steps, and the gradient (bptt through the
 solver, or the adjoint method, whose memory does not grow with the sub-steps).
@@ -17,6 +21,7 @@ from typing import Any
 
 import keras
 
+from derl_rnn.cells.cfc import CfCCell
 from derl_rnn.cells.ctrnn import CTRNNCell
 from derl_rnn.cells.ltc import LTCCell
 from derl_rnn.cells.node import NeuralODECell, RNNODECell
@@ -27,17 +32,20 @@ ODE_CELLS = {"ltc": LTCCell, "ltc_tanh": functools.partial(LTCCell, activation="
 if tuple(ODE_CELLS) != ODE_CELL_KINDS:  # config names the kinds for the command line; they must agree
     raise ImportError(f"cells implement {tuple(ODE_CELLS)}, config.ODE_CELLS names {ODE_CELL_KINDS}")
 
-__all__ = ["CELL_KINDS", "ODE_CELLS", "make_cell", "CTRNNCell", "LTCCell", "NeuralODECell", "RNNODECell"]
+__all__ = ["CELL_KINDS", "ODE_CELLS", "make_cell", "CfCCell", "CTRNNCell", "LTCCell", "NeuralODECell",
+           "RNNODECell"]
 
 
 def make_cell(kind: str, units: int, ode: OdeOptions | None = None, **overrides: Any) -> keras.layers.Layer:
     """Build the cell called ``kind`` with ``ode`` (default ``OdeOptions()``) and ``overrides`` of its
-    fields; the options only matter to ODE cells, but are checked for gru/lstm too."""
+    fields; the options only matter to ODE cells (cfc takes dt), but are checked for every kind."""
     options = dataclasses.replace(ode or OdeOptions(), **overrides)
     if kind == "gru":
         return keras.layers.GRUCell(units)
     if kind == "lstm":
         return keras.layers.LSTMCell(units)
+    if kind == "cfc":
+        return CfCCell(units, dt=options.dt)
     if kind in ODE_CELLS:
         return ODE_CELLS[kind](units, **dataclasses.asdict(options))
     raise ValueError(f"unknown cell {kind!r}; choose from {', '.join(CELL_KINDS)}")
