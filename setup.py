@@ -17,5 +17,11 @@ setup(
         "matplotlib>=3.7",
         "tensorboard>=2.16",
     ],
-    extras_require={"test": ["pytest>=7"]},
+    extras_require={
+        "test": ["pytest>=7"],
+        # the linter and formatter .ci/run checks with (pinned: formatting must not change under us)
+        "dev": ["ruff==0.17.7"],
+        # reference implementations the tests compare against when present (ncps: the CfC cell)
+        "compare": ["ncps>=1.0"],
+    },
 )

@@ -1,9 +1,10 @@
 """derl_rnn: a minimal DERL-style RL framework for recurrent and continuous-time policies.
 
-    import derl_rnn
-    from derl_rnn.config import PPOConfig
-    run_dir = derl_rnn.train(PPOConfig(policy="ltc", total_steps=50_000))
+import derl_rnn
+from derl_rnn.config import PPOConfig
+run_dir = derl_rnn.train(PPOConfig(policy="ltc", total_steps=50_000))
 """
+
 from __future__ import annotations
 
 from typing import TYPE_CHECKING

@@ -4,6 +4,7 @@ A checkpoint holds the policy's weights, the optimizer's state, the observation 
 reward normalisation statistics, the step counters and every RNG's state, so a
 resumed run continues where it stopped and an evaluation runs the trained policy.
 """
+
 from __future__ import annotations
 
 import json

@@ -3,6 +3,7 @@
 Shared by ``derl_rnn.run``, ``derl_rnn.evaluate`` and the experiment scripts, and by the
 launcher, which turns a config back into flags. Errors are one line with exit status 2.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -47,16 +48,23 @@ def _help(field: dataclasses.Field) -> str:
     return text + " (default: %(default)s)"
 
 
-def add_config_flags(p: argparse.ArgumentParser, cls: type[TrainConfig], policy: str | None,
-                     suppress: bool = False) -> None:
+def add_config_flags(
+    p: argparse.ArgumentParser, cls: type[TrainConfig], policy: str | None, suppress: bool = False
+) -> None:
     """One flag per field; the defaults shown are those of ``cls`` for ``policy``."""
     defaults = cls(**({"policy": policy} if policy in POLICY_KINDS else {}))  # a bad one fails when parsed
     for field, is_ode in config_fields(cls):
         default = getattr(defaults.ode if is_ode else defaults, field.name)
         kind = field.metadata["kind"]
         kw: dict[str, Any] = {} if suppress else {"default": default}
-        p.add_argument(flag_name(field), dest=field.name, type=str2bool if kind is bool else kind,
-                       metavar=_METAVARS[kind], help=_help(field), **kw)
+        p.add_argument(
+            flag_name(field),
+            dest=field.name,
+            type=str2bool if kind is bool else kind,
+            metavar=_METAVARS[kind],
+            help=_help(field),
+            **kw,
+        )
 
 
 def parse_config(argv: list[str], prog: str = "python -m derl_rnn.run") -> tuple[TrainConfig, set[str], str]:
@@ -82,15 +90,24 @@ def parse_config(argv: list[str], prog: str = "python -m derl_rnn.run") -> tuple
     return cfg, given, args.resume
 
 
-def build_parser(cls: type[TrainConfig], policy: str | None = None, prog: str = "python -m derl_rnn.run",
-                 suppress: bool = False) -> Parser:
-    p = Parser(prog=prog, description="Train a policy; every flag is a field of derl_rnn.config."
-               f"{cls.__name__} (the defaults shown are those of this --alg and --policy).",
-               argument_default=argparse.SUPPRESS if suppress else None)
-    p.add_argument("--alg", choices=ALGS, help="algorithm (default: %(default)s)",
-                   **({} if suppress else {"default": cls.alg}))
-    p.add_argument("--resume", metavar="RUN_DIR", **({} if suppress else {"default": ""}),
-                   help="continue RUN_DIR from its last checkpoint; only --total-steps may be given with it")
+def build_parser(
+    cls: type[TrainConfig], policy: str | None = None, prog: str = "python -m derl_rnn.run", suppress: bool = False
+) -> Parser:
+    p = Parser(
+        prog=prog,
+        description="Train a policy; every flag is a field of derl_rnn.config."
+        f"{cls.__name__} (the defaults shown are those of this --alg and --policy).",
+        argument_default=argparse.SUPPRESS if suppress else None,
+    )
+    p.add_argument(
+        "--alg", choices=ALGS, help="algorithm (default: %(default)s)", **({} if suppress else {"default": cls.alg})
+    )
+    p.add_argument(
+        "--resume",
+        metavar="RUN_DIR",
+        **({} if suppress else {"default": ""}),
+        help="continue RUN_DIR from its last checkpoint; only --total-steps may be given with it",
+    )
     add_config_flags(p, cls, policy, suppress)
     return p
 
@@ -100,7 +117,7 @@ def to_argv(cfg: TrainConfig) -> list[str]:
     defaults = type(cfg)(policy=cfg.policy)
     argv = ["--alg", cfg.alg, "--policy", cfg.policy]
     for field, is_ode in config_fields(type(cfg)):
-        ours, theirs = ((cfg.ode, defaults.ode) if is_ode else (cfg, defaults))
+        ours, theirs = (cfg.ode, defaults.ode) if is_ode else (cfg, defaults)
         value = getattr(ours, field.name)
         if field.name != "policy" and value != getattr(theirs, field.name):
             argv += [flag_name(field), str(value).lower() if isinstance(value, bool) else str(value)]

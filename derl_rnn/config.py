@@ -10,12 +10,13 @@ naming the flag, the value and what is allowed).
     from derl_rnn.config import PPOConfig
     cfg = PPOConfig(policy="ltc")          # ODE cells: 16 units and lr 1e-3 unless given
 """
+
 from __future__ import annotations
 
 import dataclasses
 import math
 import numbers
-from typing import Any, ClassVar, Optional
+from typing import Any, ClassVar
 
 # Names of the choices, here so that the command line can check them before TensorFlow loads;
 # derl_rnn.cells and derl_rnn.envs implement exactly these.
@@ -27,14 +28,29 @@ GRADS = ("bptt", "adjoint")
 REWARDS = ("env", "cartpole-report")
 
 
-def option(default: Any, help: str, *, low: float | None = None, low_open: bool = False,
-           high: float | None = None, choices: tuple[str, ...] | None = None, flag: str | None = None,
-           kind: type | None = None) -> Any:
+def option(
+    default: Any,
+    help: str,
+    *,
+    low: float | None = None,
+    low_open: bool = False,
+    high: float | None = None,
+    choices: tuple[str, ...] | None = None,
+    flag: str | None = None,
+    kind: type | None = None,
+) -> Any:
     """A dataclass field with its help text and bounds: ``low`` (inclusive, or exclusive with
     ``low_open``), ``high`` (inclusive), ``choices``; ``flag`` when the flag is not the field's name;
     ``kind`` when the default (None: the policy's default) does not show the type."""
-    meta = {"help": help, "low": low, "low_open": low_open, "high": high, "choices": choices, "flag": flag,
-            "kind": kind or type(default)}
+    meta = {
+        "help": help,
+        "low": low,
+        "low_open": low_open,
+        "high": high,
+        "choices": choices,
+        "flag": flag,
+        "kind": kind or type(default),
+    }
     return dataclasses.field(default=default, metadata=meta)
 
 
@@ -74,21 +90,26 @@ class OdeOptions:
     """How a continuous-time cell integrates over one env step (ignored by mlp, gru and lstm; cfc, which
     has no solver, takes only ``dt``)."""
 
-    solver: str = option("rk4", "ODE solver: fixed-step euler/rk4, the LTC's fused semi_implicit, or adaptive "
-                         "dopri", choices=SOLVERS)
+    solver: str = option(
+        "rk4", "ODE solver: fixed-step euler/rk4, the LTC's fused semi_implicit, or adaptive dopri", choices=SOLVERS
+    )
     unfolds: int = option(6, "solver sub-steps per env step (dopri: sets its first step, dt/unfolds)", low=1)
-    grad: str = option("bptt", "gradient through the solver: bptt (autodiff) or adjoint (constant memory)",
-                       choices=GRADS)
+    grad: str = option(
+        "bptt", "gradient through the solver: bptt (autodiff) or adjoint (constant memory)", choices=GRADS
+    )
     rtol: float = option(1e-3, "dopri's relative tolerance", low=0, low_open=True)
     atol: float = option(1e-3, "dopri's absolute tolerance", low=0, low_open=True)
-    dt: float = option(1.0, "length of one env step in the cells' time (cfc: its elapsed time t)", low=0,
-                       low_open=True, flag="cell-dt")
+    dt: float = option(
+        1.0, "length of one env step in the cells' time (cfc: its elapsed time t)", low=0, low_open=True, flag="cell-dt"
+    )
 
     def __post_init__(self) -> None:
         _check(self)
         if self.solver == "semi_implicit" and self.grad == "adjoint":
-            raise ValueError("--grad adjoint needs --solver euler, rk4 or dopri; 'semi_implicit' is not the "
-                             "flow of an ODE, so it has no continuous adjoint")
+            raise ValueError(
+                "--grad adjoint needs --solver euler, rk4 or dopri; 'semi_implicit' is not the "
+                "flow of an ODE, so it has no continuous adjoint"
+            )
 
     @property
     def xla_differentiable(self) -> bool:
@@ -110,15 +131,22 @@ class TrainConfig:
 
     env: str = option("InvertedPendulum-v5", "gymnasium id, or 'module:EnvName-v0' for your own registered env")
     policy: str = option("mlp", "actor network: mlp, gru, lstm, cfc or an ODE cell", choices=POLICY_KINDS)
-    critic: str = option("same", "critic network: same (the actor's kind, own weights), none, or a policy kind",
-                         choices=("same", "none", *POLICY_KINDS))
-    units: Optional[int] = option(None, "width (MLP: two layers of it)", low=1, kind=int)
+    critic: str = option(
+        "same",
+        "critic network: same (the actor's kind, own weights), none, or a policy kind",
+        choices=("same", "none", *POLICY_KINDS),
+    )
+    units: int | None = option(None, "width (MLP: two layers of it)", low=1, kind=int)
     num_envs: int = option(16, "envs in the vector env", low=1)
     asynchronous: bool = option(False, "step the envs in subprocesses")
     total_steps: int = option(150_000, "env steps to train for", low=1)
     steps_per_env: int = option(128, "rollout length per env and update", low=1)
-    seq_len: int = option(1, "L: 1 = inner states fed back as observations (the report); >1 = truncated BPTT "
-                          "over chunks of L from each chunk's stored first state (the blog)", low=1)
+    seq_len: int = option(
+        1,
+        "L: 1 = inner states fed back as observations (the report); >1 = truncated BPTT "
+        "over chunks of L from each chunk's stored first state (the blog)",
+        low=1,
+    )
     seed: int = option(0, "seeds envs, weights, action sampling and minibatch shuffling", low=0)
     logdir: str = option("runs", "parent folder of run folders")
     run_name: str = option("", "run folder name under --logdir ('' = env-alg-policy-sSEED-time)")
@@ -128,7 +156,7 @@ class TrainConfig:
     mask_obs: str = option("", "observation indices to zero, e.g. 2,3 hides the cart-pole's velocities")
     reward: str = option("env", "env, or cartpole-report: -2 on failure, else 1 - q*u^2", choices=REWARDS)
     control_penalty: float = option(0.2, "q of the cart-pole-report reward", low=0)
-    lr: Optional[float] = option(None, "learning rate", low=0, low_open=True, kind=float)
+    lr: float | None = option(None, "learning rate", low=0, low_open=True, kind=float)
     gamma: float = option(0.99, "discount factor of the returns", low=0, high=1)
     ent_coef: float = option(0.0, "entropy bonus coefficient", low=0)
     jit: bool = option(True, "XLA-compile the act step and the update (not the update of dopri + bptt)")
@@ -155,8 +183,6 @@ class TrainConfig:
         return {"alg": self.alg, **dataclasses.asdict(self)}
 
 
-
-
 @dataclasses.dataclass(frozen=True)
 class PPOConfig(TrainConfig):
     """PPO-Clip: the usual continuous-control settings (CleanRL/DERL), 2048 steps per rollout."""
@@ -164,7 +190,9 @@ class PPOConfig(TrainConfig):
     alg: ClassVar[str] = "ppo"
     # the report's 16 neurons; the ODE cells learn faster at 1e-3 than at 3e-4
     POLICY_DEFAULTS: ClassVar[dict[str, dict[str, Any]]] = {
-        "*": {"units": 64, "lr": 3e-4}, **{kind: {"units": 16, "lr": 1e-3} for kind in ODE_CELLS}}
+        "*": {"units": 64, "lr": 3e-4},
+        **{kind: {"units": 16, "lr": 1e-3} for kind in ODE_CELLS},
+    }
 
     norm_reward: bool = option(True, "divide rewards by the running std of the discounted return")
     adam_eps: float = option(1e-5, "Adam's epsilon", low=0, low_open=True)
@@ -172,8 +200,7 @@ class PPOConfig(TrainConfig):
     gae_lambda: float = option(0.95, "GAE lambda (1 = Monte-Carlo advantages)", low=0, high=1)
     epochs: int = option(10, "passes over each rollout", low=1)
     minibatches: int = option(32, "minibatches of whole sequences per epoch", low=1)
-    clip: float = option(0.2, "PPO-Clip range of the probability ratio (and of the value change)",
-                         low=0, low_open=True)
+    clip: float = option(0.2, "PPO-Clip range of the probability ratio (and of the value change)", low=0, low_open=True)
     clip_vloss: bool = option(True, "clip the value loss as the surrogate is clipped")
     vf_coef: float = option(0.5, "value-loss coefficient", low=0)
     max_grad_norm: float = option(0.5, "global-norm gradient clipping", low=0, low_open=True)
@@ -190,8 +217,11 @@ class ReinforceConfig(TrainConfig):
 
     env: str = option("Acrobot-v1", "gymnasium id, or 'module:EnvName-v0' for your own registered env")
     policy: str = option("gru", "actor network: mlp, gru, lstm, cfc or an ODE cell", choices=POLICY_KINDS)
-    critic: str = option("none", "critic network: none, same (the actor's kind, own weights), or a policy kind",
-                         choices=("same", "none", *POLICY_KINDS))
+    critic: str = option(
+        "none",
+        "critic network: none, same (the actor's kind, own weights), or a policy kind",
+        choices=("same", "none", *POLICY_KINDS),
+    )
     num_envs: int = option(1, "envs in the vector env; each plays one episode per update", low=1)
     total_steps: int = option(500_000, "env steps to train for", low=1)
     steps_per_env: int = option(500, "the cap on one episode's length", low=1)

@@ -5,10 +5,11 @@ Runner -> ``Rollout`` (time-major (T, N) arrays of one collection) -> an algorit
 its returns and gathers a ``SequenceBatch`` ((S, L) sequences, masked, each with the
 inner state it starts from) -> the compiled update.
 """
+
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Optional
+from typing import Any
 
 import numpy as np
 
@@ -19,17 +20,17 @@ from derl_rnn import trajectory
 class Rollout:
     """``T`` vector steps of ``N`` envs, as the runner collected them."""
 
-    obs: np.ndarray          # (T, N, D) normalised observations the policy saw
-    state: np.ndarray        # (T, N, H) the policy's inner state going into each step (zeros at episode starts)
-    action: np.ndarray       # (T, N) or (T, N, A), as sampled (not clipped)
-    logp: np.ndarray         # (T, N) log-prob of the action
-    value: np.ndarray        # (T, N) critic's value (zeros without a critic)
-    reward: np.ndarray       # (T, N) the training reward, scaled
-    terminated: np.ndarray   # (T, N) bool
-    truncated: np.ndarray    # (T, N) bool: cut by a time limit
+    obs: np.ndarray  # (T, N, D) normalised observations the policy saw
+    state: np.ndarray  # (T, N, H) the policy's inner state going into each step (zeros at episode starts)
+    action: np.ndarray  # (T, N) or (T, N, A), as sampled (not clipped)
+    logp: np.ndarray  # (T, N) log-prob of the action
+    value: np.ndarray  # (T, N) critic's value (zeros without a critic)
+    reward: np.ndarray  # (T, N) the training reward, scaled
+    terminated: np.ndarray  # (T, N) bool
+    truncated: np.ndarray  # (T, N) bool: cut by a time limit
     final_value: np.ndarray  # (T, N) value of the final observation where truncated, else 0
-    valid: np.ndarray        # (T, N) bool: false after an env's episode ended in one-episode-each collection
-    last_value: np.ndarray   # (N,) value of the observation after the last step
+    valid: np.ndarray  # (T, N) bool: false after an env's episode ended in one-episode-each collection
+    last_value: np.ndarray  # (N,) value of the observation after the last step
     episodes: list[tuple[float, int]] = dataclasses.field(default_factory=list)  # ended: (env return, length)
 
     @property
@@ -53,14 +54,14 @@ class SequenceBatch:
     """``S`` sequences of length ``L`` cut from a rollout: padded at their ends, never spanning two
     episodes. The algorithm-specific targets are None where an algorithm does not use them."""
 
-    obs: Any        # (S, L, D)
-    action: Any     # (S, L) or (S, L, A)
-    mask: Any       # (S, L) float: 1 on real steps, 0 on padding
-    state0: Any     # (S, H) the stored inner state at each sequence's first step
-    ret: Any        # (S, L) return targets
-    logp: Optional[Any] = None   # (S, L) log-prob at collection (PPO)
-    value: Optional[Any] = None  # (S, L) value at collection (PPO)
-    adv: Optional[Any] = None    # (S, L) advantages (PPO)
+    obs: Any  # (S, L, D)
+    action: Any  # (S, L) or (S, L, A)
+    mask: Any  # (S, L) float: 1 on real steps, 0 on padding
+    state0: Any  # (S, H) the stored inner state at each sequence's first step
+    ret: Any  # (S, L) return targets
+    logp: Any | None = None  # (S, L) log-prob at collection (PPO)
+    value: Any | None = None  # (S, L) value at collection (PPO)
+    adv: Any | None = None  # (S, L) advantages (PPO)
 
     def __len__(self) -> int:
         return len(self.mask)
@@ -70,7 +71,7 @@ class SequenceBatch:
         return {k: v for k, v in vars(self).items() if v is not None}
 
     @classmethod
-    def gather(cls, rollout: Rollout, seq_len: int, **per_step: np.ndarray) -> "SequenceBatch":
+    def gather(cls, rollout: Rollout, seq_len: int, **per_step: np.ndarray) -> SequenceBatch:
         """Gather (T, N, ...) per-step arrays (``obs`` and ``action`` from the rollout, plus
         ``per_step``) into (S, L, ...) sequences with their mask and first state."""
         idx, mask = trajectory.cut_sequences(rollout.done, rollout.valid, seq_len)

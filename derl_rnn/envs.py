@@ -5,9 +5,10 @@ episode length and return are always the env's own, whatever reward we train on.
 Vector envs reset in SAME_STEP mode: every step's action is a real action, and the
 final observation of an ended episode comes in ``info["final_obs"]``.
 """
+
 from __future__ import annotations
 
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
 
 import gymnasium as gym
 import numpy as np
@@ -39,14 +40,20 @@ def parse_mask(mask: str) -> list[int]:
         raise ValueError(f"--mask-obs {mask!r} is not a comma-separated list of integers") from None
 
 
-def make_env(env_id: str, mask_obs: Sequence[int] = (), reward: str = "env",
-             control_penalty: float = 0.2, render_mode: str | None = None) -> gym.Env:
+def make_env(
+    env_id: str,
+    mask_obs: Sequence[int] = (),
+    reward: str = "env",
+    control_penalty: float = 0.2,
+    render_mode: str | None = None,
+) -> gym.Env:
     """One wrapped env. Raises ValueError with a one-line message for bad ids or options."""
     try:
         env = gym.make(env_id, **({"render_mode": render_mode} if render_mode else {}))
     except (gym.error.Error, ModuleNotFoundError, ImportError) as e:
-        raise ValueError(f"unknown env {env_id!r} ({e}); give a gymnasium id such as "
-                         "InvertedPendulum-v5 or 'module:EnvName-v0'") from None
+        raise ValueError(
+            f"unknown env {env_id!r} ({e}); give a gymnasium id such as InvertedPendulum-v5 or 'module:EnvName-v0'"
+        ) from None
     env = gym.wrappers.RecordEpisodeStatistics(env)
     if reward == "cartpole-report":
         env = CartpoleReportReward(env, control_penalty)
@@ -63,8 +70,7 @@ def make_env(env_id: str, mask_obs: Sequence[int] = (), reward: str = "env",
     return env
 
 
-def make_vec_env(env_id: str, num_envs: int, asynchronous: bool = False,
-                 **env_kwargs) -> gym.vector.VectorEnv:
+def make_vec_env(env_id: str, num_envs: int, asynchronous: bool = False, **env_kwargs) -> gym.vector.VectorEnv:
     """``num_envs`` copies of ``make_env(env_id, **env_kwargs)``, auto-reset on the same step."""
     make: Callable[[], gym.Env] = lambda: make_env(env_id, **env_kwargs)
     cls = gym.vector.AsyncVectorEnv if asynchronous else gym.vector.SyncVectorEnv

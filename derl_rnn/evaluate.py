@@ -6,6 +6,7 @@ failure: counted, reset, continued) and prints failures per run, in total, and t
 mean return per run. ``--render DIR`` also writes frames and a GIF of one run where
 MuJoCo can render offscreen. Bad input: one line on stderr, exit status 2.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -16,8 +17,12 @@ import sys
 def build_parser() -> argparse.ArgumentParser:
     from derl_rnn.analysis.failures import RUNS, STEPS
     from derl_rnn.cli import Parser, positive_int  # its errors are one line, exit status 2
-    p = Parser(prog="python -m derl_rnn.evaluate", description=__doc__.split("\n")[0],
-               formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+
+    p = Parser(
+        prog="python -m derl_rnn.evaluate",
+        description=__doc__.split("\n")[0],
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
     p.add_argument("run_dir", metavar="RUN_DIR", help="a run folder (config.json + checkpoint.npz)")
     p.add_argument("--runs", type=positive_int, default=RUNS, help="simulations, one seed each")
     p.add_argument("--steps", type=positive_int, default=STEPS, help="env steps per simulation")
@@ -33,20 +38,26 @@ def main(argv: list[str] | None = None) -> int:
         os.environ.setdefault("MUJOCO_GL", "egl")  # headless; read when mujoco is first imported
     prog = "python -m derl_rnn.evaluate"
     from derl_rnn.checkpoint import is_run  # no TensorFlow yet: a bad folder fails fast
+
     if not is_run(args.run_dir):
-        print(f"{prog}: error: {args.run_dir!r} is not a run folder (it needs config.json and "
-              "checkpoint.npz)", file=sys.stderr)
+        print(
+            f"{prog}: error: {args.run_dir!r} is not a run folder (it needs config.json and checkpoint.npz)",
+            file=sys.stderr,
+        )
         return 2
     from derl_rnn.analysis.agent import Agent
     from derl_rnn.analysis.failures import failure_rate
     from derl_rnn.analysis.render import RenderError, render_episode
+
     try:
         agent = Agent.load(args.run_dir, deterministic=not args.sample, seed=args.seed)
     except (ValueError, OSError, KeyError) as e:
         print(f"{prog}: error: {e}", file=sys.stderr)
         return 2
-    print(f"{args.run_dir}: {agent.cfg.policy} {agent.cfg.units} units on {agent.cfg.env}, "
-          f"{'sampled' if args.sample else 'deterministic'} actions")
+    print(
+        f"{args.run_dir}: {agent.cfg.policy} {agent.cfg.units} units on {agent.cfg.env}, "
+        f"{'sampled' if args.sample else 'deterministic'} actions"
+    )
     print("\n".join(failure_rate(agent, args.runs, args.steps, args.seed).lines()))
     if args.render:
         try:

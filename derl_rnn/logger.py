@@ -1,4 +1,5 @@
 """Where a run's numbers go: TensorBoard (x-axis = env steps), progress.csv, a live progress line."""
+
 from __future__ import annotations
 
 import csv
@@ -37,8 +38,12 @@ class Logger:
 
     def log(self, step: int, row: dict[str, float]) -> None:
         elapsed = time.time() - self.start
-        row = {"step": step, **row, "time": round(elapsed, 3),
-               "steps_per_s": round((step - self.start_step) / max(elapsed, 1e-9), 1)}
+        row = {
+            "step": step,
+            **row,
+            "time": round(elapsed, 3),
+            "steps_per_s": round((step - self.start_step) / max(elapsed, 1e-9), 1),
+        }
         with self.writer.as_default(step=step):
             for k, v in row.items():
                 if k != "step":
@@ -60,9 +65,11 @@ class Logger:
         self.last_print = now
         rate = row["steps_per_s"]
         eta = max(self.total - step, 0) / rate if rate > 0 else float("nan")
-        line = (f"[{self.title}] {step:,}/{self.total:,} steps ({100 * step / self.total:.0f}%) | "
-                f"return {row['episode_return']:.1f} | length {row['episode_length']:.0f} | "
-                f"{rate:,.0f} steps/s | ETA {time.strftime('%H:%M:%S', time.gmtime(eta)) if eta == eta else '?'}")
+        line = (
+            f"[{self.title}] {step:,}/{self.total:,} steps ({100 * step / self.total:.0f}%) | "
+            f"return {row['episode_return']:.1f} | length {row['episode_length']:.0f} | "
+            f"{rate:,.0f} steps/s | ETA {time.strftime('%H:%M:%S', time.gmtime(eta)) if eta == eta else '?'}"
+        )
         print(("\r" + line) if self.tty else line, end="" if self.tty else "\n", file=sys.stderr, flush=True)
 
     def close(self) -> None:

@@ -4,6 +4,7 @@ The policy's inner state is the actor's state concatenated with the critic's,
 flattened to shape (batch, state_size): that vector is what the runner stores as
 an extra observation at every step and what a training sequence starts from.
 """
+
 from __future__ import annotations
 
 import gymnasium as gym
@@ -66,16 +67,23 @@ class Encoder(keras.layers.Layer):
 class ActorCritic(keras.Model):
     """pi(a | o, h) and V(o, h); the critic may be another kind of network, or none."""
 
-    def __init__(self, obs_dim: int, action_space: gym.Space, actor: str, critic: str,
-                 units: int, ode: OdeOptions | None = None, **kwargs):
+    def __init__(
+        self,
+        obs_dim: int,
+        action_space: gym.Space,
+        actor: str,
+        critic: str,
+        units: int,
+        ode: OdeOptions | None = None,
+        **kwargs,
+    ):
         super().__init__(**kwargs)
         if isinstance(action_space, gym.spaces.Discrete):
             self.discrete, out_dim = True, int(action_space.n)
         elif isinstance(action_space, gym.spaces.Box) and len(action_space.shape) == 1:
             self.discrete, out_dim = False, int(action_space.shape[0])
         else:
-            raise ValueError(f"action space {action_space} is not supported; "
-                             "use a Discrete or a 1-d Box action space")
+            raise ValueError(f"action space {action_space} is not supported; use a Discrete or a 1-d Box action space")
         self.obs_dim = obs_dim
         self.actor = Encoder(actor, units, ode, name="actor")
         self.pi_head = keras.layers.Dense(out_dim, kernel_initializer=keras.initializers.Orthogonal(0.01))
@@ -120,11 +128,11 @@ class ActorCritic(keras.Model):
             return params, tf.zeros(tf.shape(obs)[:2])
         return params, self.v_head(self.critic.unroll(obs, sc))[..., 0]
 
-    def make_act(self, generator: tf.random.Generator, deterministic: bool = False,
-                 jit: bool = True) -> tf.types.experimental.ConcreteFunction:
+    def make_act(
+        self, generator: tf.random.Generator, deterministic: bool = False, jit: bool = True
+    ) -> tf.types.experimental.ConcreteFunction:
         """One compiled call per vector step: (obs, state) -> action, log-prob, value, next state."""
-        spec = [tf.TensorSpec((None, self.obs_dim), tf.float32),
-                tf.TensorSpec((None, self.state_size), tf.float32)]
+        spec = [tf.TensorSpec((None, self.obs_dim), tf.float32), tf.TensorSpec((None, self.state_size), tf.float32)]
 
         # plain Python branching only: no AutoGraph, whose re-parsing warns once per later policy
         @tf.function(input_signature=spec, jit_compile=jit, autograph=False)
@@ -140,16 +148,17 @@ class ActorCritic(keras.Model):
         return act.get_concrete_function()  # calling it skips tf.function's dispatch: ~2x less overhead
 
     def make_value(self) -> tf.types.experimental.ConcreteFunction:
-        spec = [tf.TensorSpec((None, self.obs_dim), tf.float32),
-                tf.TensorSpec((None, self.state_size), tf.float32)]
-        return tf.function(lambda obs, state: self.step(obs, state)[1], input_signature=spec,
-                           autograph=False).get_concrete_function()
+        spec = [tf.TensorSpec((None, self.obs_dim), tf.float32), tf.TensorSpec((None, self.state_size), tf.float32)]
+        return tf.function(
+            lambda obs, state: self.step(obs, state)[1], input_signature=spec, autograph=False
+        ).get_concrete_function()
 
 
 def build_policy(cfg: TrainConfig, observation_space: gym.Space, action_space: gym.Space) -> ActorCritic:
     """The policy a config describes (``cfg.policy``, ``cfg.critic``, ``cfg.units``, ``cfg.ode``)."""
     if not (isinstance(observation_space, gym.spaces.Box) and len(observation_space.shape) == 1):
-        raise ValueError(f"observation space {observation_space} is not supported; "
-                         "use an env with a 1-d Box observation space")
+        raise ValueError(
+            f"observation space {observation_space} is not supported; use an env with a 1-d Box observation space"
+        )
     actor, critic = cfg.actor_critic
     return ActorCritic(observation_space.shape[0], action_space, actor, critic, cfg.units, cfg.ode)

@@ -4,6 +4,7 @@ Every flag is a field of the ``--alg``'s config class in ``derl_rnn.config``;
 ``--help`` shows each with its default for the ``--alg`` and ``--policy`` given.
 The resolved config is written to ``RUN_DIR/config.json``.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -22,8 +23,9 @@ def resumed_config(run_dir: str, given: set[str], total_steps: int):
         raise ValueError(f"--resume {run_dir!r} is not a run folder (it needs config.json and checkpoint.npz)")
     changed = given - {"resume", "total_steps", "alg"}
     if changed:
-        raise ValueError(f"--{sorted(changed)[0].replace('_', '-')} cannot change when resuming; "
-                         "only --total-steps can")
+        raise ValueError(
+            f"--{sorted(changed)[0].replace('_', '-')} cannot change when resuming; only --total-steps can"
+        )
     saved = checkpoint.read_config(run_dir)
     return dataclasses.replace(saved, total_steps=total_steps) if "total_steps" in given else saved
 
@@ -44,8 +46,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         trainer.train(resume=bool(resume))
     except FloatingPointError as e:
-        print(f"{PROG}: error: {e} (policy {cfg.policy}, solver {cfg.ode.solver}, step {trainer.step})",
-              file=sys.stderr)
+        print(
+            f"{PROG}: error: {e} (policy {cfg.policy}, solver {cfg.ode.solver}, step {trainer.step})", file=sys.stderr
+        )
         return 1
     return 0
 

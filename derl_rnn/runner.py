@@ -1,4 +1,5 @@
 """Steps a vector env with the policy, recording each step's inner state as an extra observation."""
+
 from __future__ import annotations
 
 import gymnasium as gym
@@ -13,16 +14,22 @@ from derl_rnn.policy import ActorCritic
 class Runner:
     """Collects (T, N) rollouts. The state going into an episode's first step is always zeros."""
 
-    def __init__(self, envs: gym.vector.VectorEnv, policy: ActorCritic, obs_norm: ObsNormalizer,
-                 reward_scaler: RewardScaler, generator: tf.random.Generator, jit: bool = True):
+    def __init__(
+        self,
+        envs: gym.vector.VectorEnv,
+        policy: ActorCritic,
+        obs_norm: ObsNormalizer,
+        reward_scaler: RewardScaler,
+        generator: tf.random.Generator,
+        jit: bool = True,
+    ):
         self.envs, self.policy = envs, policy
         self.obs_norm, self.reward_scaler = obs_norm, reward_scaler
         self.act = policy.make_act(generator, jit=jit)
         self.value = policy.make_value()
         self.n = envs.num_envs
         space = envs.single_action_space
-        self.low, self.high = ((space.low, space.high) if isinstance(space, gym.spaces.Box)
-                               else (None, None))
+        self.low, self.high = (space.low, space.high) if isinstance(space, gym.spaces.Box) else (None, None)
 
     def reset(self, seed: int | None = None) -> None:
         obs, _ = self.envs.reset(seed=seed)
@@ -32,8 +39,7 @@ class Runner:
     def collect(self, steps: int, one_episode_each: bool = False) -> Rollout:
         """``steps`` vector steps; with ``one_episode_each`` envs whose first episode ended stop
         counting (their later steps are ``valid = False``) and the loop ends once all have."""
-        keys = ("obs", "state", "action", "logp", "value", "reward",
-                "terminated", "truncated", "final_value", "valid")
+        keys = ("obs", "state", "action", "logp", "value", "reward", "terminated", "truncated", "final_value", "valid")
         buf: dict[str, list] = {k: [] for k in keys}
         episodes: list[tuple[float, int]] = []
         live = np.ones(self.n, bool)
@@ -47,20 +53,33 @@ class Runner:
             if done.any():
                 final = info["final_info"]
                 ended = final["_episode"]
-                episodes += [(float(r), int(l)) for r, l in
-                                  zip(final["episode"]["r"][ended & live], final["episode"]["l"][ended & live])]
+                stats = final["episode"]
+                episodes += [(float(r), int(n)) for r, n in zip(stats["r"][ended & live], stats["l"][ended & live])]
                 if trunc.any() and self.policy.has_critic:
-                    final_obs = np.stack([o if t else np.zeros_like(obs[0])
-                                          for o, t in zip(info["final_obs"], trunc)])
+                    final_obs = np.stack([o if t else np.zeros_like(obs[0]) for o, t in zip(info["final_obs"], trunc)])
                     final_value = self.value(self.obs_norm(final_obs), next_state).numpy()
                 next_state[done] = 0.0
-            for k, v in zip(keys, (self.obs, self.state, action, logp.numpy(), value.numpy(),
-                                   self.reward_scaler(reward, done), term, trunc, final_value, live)):
+            for k, v in zip(
+                keys,
+                (
+                    self.obs,
+                    self.state,
+                    action,
+                    logp.numpy(),
+                    value.numpy(),
+                    self.reward_scaler(reward, done),
+                    term,
+                    trunc,
+                    final_value,
+                    live,
+                ),
+            ):
                 buf[k].append(v)
             live = live & ~done if one_episode_each else live
             self.obs, self.state = self.obs_norm(obs, update=True), next_state
             if not live.any():
                 break
-        last_value = (self.value(self.obs, self.state).numpy() if self.policy.has_critic
-                      else np.zeros(self.n, np.float32))
+        last_value = (
+            self.value(self.obs, self.state).numpy() if self.policy.has_critic else np.zeros(self.n, np.float32)
+        )
         return Rollout(**{k: np.stack(v) for k, v in buf.items()}, last_value=last_value, episodes=episodes)

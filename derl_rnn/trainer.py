@@ -1,4 +1,5 @@
 """The loop: collect a rollout, cut it into sequences, update, log, checkpoint; resume from a run folder."""
+
 from __future__ import annotations
 
 import collections
@@ -28,24 +29,36 @@ class Trainer:
     def __init__(self, cfg: TrainConfig, run_dir: str):
         self.cfg, self.run_dir = cfg, run_dir
         keras.utils.set_random_seed(cfg.seed)
-        self.envs = make_vec_env(cfg.env, cfg.num_envs, cfg.asynchronous, mask_obs=parse_mask(cfg.mask_obs),
-                                 reward=cfg.reward, control_penalty=cfg.control_penalty)
+        self.envs = make_vec_env(
+            cfg.env,
+            cfg.num_envs,
+            cfg.asynchronous,
+            mask_obs=parse_mask(cfg.mask_obs),
+            reward=cfg.reward,
+            control_penalty=cfg.control_penalty,
+        )
         self.policy = build_policy(cfg, self.envs.single_observation_space, self.envs.single_action_space)
         self.alg = ALGORITHMS[cfg.alg](self.policy, cfg)
         self.obs_norm = ObsNormalizer(self.envs.single_observation_space.shape, enabled=cfg.norm_obs)
         self.reward_scaler = RewardScaler(cfg.num_envs, cfg.gamma, enabled=cfg.norm_reward)
         self.generator = tf.random.Generator.from_seed(cfg.seed)
         self.rng = np.random.default_rng(cfg.seed)
-        self.runner = Runner(self.envs, self.policy, self.obs_norm, self.reward_scaler, self.generator,
-                             jit=cfg.jit)
+        self.runner = Runner(self.envs, self.policy, self.obs_norm, self.reward_scaler, self.generator, jit=cfg.jit)
         self.step = self.update = 0
         self.recent = collections.deque(maxlen=20)  # last 20 episodes: (return, length)
 
     def save(self) -> None:
-        info = {"step": self.step, "update": self.update, "rng": self.rng.bit_generator.state,
-                "recent": list(self.recent)}
-        arrays = {"obs_norm": self.obs_norm.state(), "reward_scaler": self.reward_scaler.state(),
-                  "generator": {"state": self.generator.state.numpy()}}
+        info = {
+            "step": self.step,
+            "update": self.update,
+            "rng": self.rng.bit_generator.state,
+            "recent": list(self.recent),
+        }
+        arrays = {
+            "obs_norm": self.obs_norm.state(),
+            "reward_scaler": self.reward_scaler.state(),
+            "generator": {"state": self.generator.state.numpy()},
+        }
         checkpoint.save(self.run_dir, self.policy, self.alg.optimizer, info, arrays)
 
     def restore(self) -> None:
@@ -75,8 +88,10 @@ class Trainer:
         cfg = self.cfg
         os.makedirs(self.run_dir, exist_ok=True)
         write_config(cfg, self.run_dir)
-        print(f"run folder: {self.run_dir}  (tensorboard --logdir {os.path.dirname(self.run_dir) or '.'})",
-              file=sys.stderr)
+        print(
+            f"run folder: {self.run_dir}  (tensorboard --logdir {os.path.dirname(self.run_dir) or '.'})",
+            file=sys.stderr,
+        )
         if resume:
             self.restore()
         title = f"{cfg.alg} {cfg.policy} {cfg.env}"
@@ -86,9 +101,17 @@ class Trainer:
         try:
             while self.step < cfg.total_steps:
                 metrics, ended = self.iterate()
-                ret, length = (np.mean(self.recent, axis=0) if self.recent else (np.nan, np.nan))
-                logger.log(self.step, {"update": self.update, "episode_return": float(ret),
-                                       "episode_length": float(length), "episodes": len(ended), **metrics})
+                ret, length = np.mean(self.recent, axis=0) if self.recent else (np.nan, np.nan)
+                logger.log(
+                    self.step,
+                    {
+                        "update": self.update,
+                        "episode_return": float(ret),
+                        "episode_length": float(length),
+                        "episodes": len(ended),
+                        **metrics,
+                    },
+                )
                 if self.update % cfg.save_every == 0 or self.step >= cfg.total_steps:
                     self.save()
         finally:
@@ -103,8 +126,10 @@ def write_config(cfg: TrainConfig, run_dir: str) -> None:
 
 def new_run_dir(cfg: TrainConfig) -> str:
     """``cfg.logdir/cfg.run_name`` (by default env-alg-policy-sSEED-time); refuses an existing run."""
-    name = cfg.run_name or f"{cfg.env.replace(':', '_')}-{cfg.alg}-{cfg.policy}-s{cfg.seed}-" \
-                           f"{time.strftime('%Y%m%d-%H%M%S')}"
+    name = (
+        cfg.run_name
+        or f"{cfg.env.replace(':', '_')}-{cfg.alg}-{cfg.policy}-s{cfg.seed}-{time.strftime('%Y%m%d-%H%M%S')}"
+    )
     run_dir = os.path.join(cfg.logdir, name)
     if os.path.exists(os.path.join(run_dir, checkpoint.CONFIG)):
         raise ValueError(f"run folder {run_dir!r} already exists; use --resume {run_dir} or another --run-name")

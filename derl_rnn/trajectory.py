@@ -5,21 +5,30 @@ Conventions: arrays are time-major (T, N). ``done = terminated | truncated``.
 same episode: V(o_{t+1}) inside an episode and at the rollout's end, V(final
 obs) when the episode was truncated, anything (ignored) when it terminated.
 """
+
 from __future__ import annotations
 
 import numpy as np
 
 
-def next_values(values: np.ndarray, last_value: np.ndarray, done: np.ndarray,
-                truncated: np.ndarray, final_values: np.ndarray) -> np.ndarray:
+def next_values(
+    values: np.ndarray, last_value: np.ndarray, done: np.ndarray, truncated: np.ndarray, final_values: np.ndarray
+) -> np.ndarray:
     """V of the successor of every step: the next stored value, or the final obs's on truncation."""
     nxt = np.concatenate([values[1:], last_value[None]], axis=0)
     nxt = np.where(done, 0.0, nxt)
     return np.where(truncated, final_values, nxt).astype(np.float32)
 
 
-def gae(rewards: np.ndarray, values: np.ndarray, next_vals: np.ndarray, terminated: np.ndarray,
-        done: np.ndarray, gamma: float, lam: float) -> tuple[np.ndarray, np.ndarray]:
+def gae(
+    rewards: np.ndarray,
+    values: np.ndarray,
+    next_vals: np.ndarray,
+    terminated: np.ndarray,
+    done: np.ndarray,
+    gamma: float,
+    lam: float,
+) -> tuple[np.ndarray, np.ndarray]:
     """Generalised advantage estimation; returns (advantages, returns = advantages + values)."""
     delta = rewards + gamma * next_vals * (1.0 - terminated) - values
     adv = np.zeros_like(delta, dtype=np.float32)
@@ -30,8 +39,9 @@ def gae(rewards: np.ndarray, values: np.ndarray, next_vals: np.ndarray, terminat
     return adv, adv + values
 
 
-def discounted_returns(rewards: np.ndarray, next_vals: np.ndarray, terminated: np.ndarray,
-                       done: np.ndarray, gamma: float) -> np.ndarray:
+def discounted_returns(
+    rewards: np.ndarray, next_vals: np.ndarray, terminated: np.ndarray, done: np.ndarray, gamma: float
+) -> np.ndarray:
     """Monte-Carlo returns, bootstrapped from ``next_vals`` where an episode is cut but not terminated."""
     ret = np.zeros_like(rewards, dtype=np.float32)
     running = np.zeros(rewards.shape[1], np.float32)
@@ -79,7 +89,7 @@ def cut_sequences(done: np.ndarray, valid: np.ndarray, seq_len: int) -> tuple[np
     T, N = done.shape
     pos = _positions(done)
     first = (pos % seq_len == 0) & valid
-    flat = (np.arange(T)[:, None] * N + np.arange(N)[None, :])
+    flat = np.arange(T)[:, None] * N + np.arange(N)[None, :]
     first_e, pos_e, valid_e, flat_e = first.T.ravel(), pos.T.ravel(), valid.T.ravel(), flat.T.ravel()
     seq_id = np.cumsum(first_e) - 1
     idx = np.full((int(first_e.sum()), seq_len), -1, dtype=np.int64)

@@ -16,9 +16,11 @@ runtime and tracemalloc does not see TF's allocations.
     python experiments/benchmark_cells.py --quick   # GRU and LTC only, about 2 minutes on 2 cores
     python experiments/benchmark_cells.py           # every cell and solver
 """
+
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import statistics
@@ -77,7 +79,7 @@ def benchmarks(kind: str, solver: str, grad: str) -> dict:
     no_xla_grad = kind != "gru" and not rnn.cell.options.xla_differentiable  # dopri + bptt
     out = {}
     for jit, tag in ((False, "graph"), (True, "xla")):
-        compiled = lambda fn: tf.function(fn, jit_compile=jit)
+        compiled = functools.partial(tf.function, jit_compile=jit)
         out[f"{tag} fwd"] = compiled(rnn), seq
         out[f"{tag} fwd+bwd"] = None if jit and no_xla_grad else (compiled(grad_step(rnn)), seq)
         # the policy's L = 1 update and act: one step of the cell itself, no RNN loop
@@ -113,22 +115,32 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="GRU and LTC only, fewer repeats")
     parser.add_argument("--repeats", type=int, default=None, help="timed calls per figure (default 20, quick 7)")
-    parser.add_argument("--memory-child", nargs=4, metavar=("KIND", "SOLVER", "GRAD", "UNFOLDS"),
-                        help=argparse.SUPPRESS)
+    parser.add_argument(
+        "--memory-child", nargs=4, metavar=("KIND", "SOLVER", "GRAD", "UNFOLDS"), help=argparse.SUPPRESS
+    )
     args = parser.parse_args()
     if args.memory_child:
         kind, solver, grad, unfolds = args.memory_child
         return memory_child(kind, solver, grad, int(unfolds))
     repeats = args.repeats or (7 if args.quick else 20)
 
-    configs = [("gru", "rk4", "bptt"), ("ltc", "rk4", "bptt"), ("ltc", "semi_implicit", "bptt"),
-               ("ltc", "euler", "bptt"), ("ltc", "rk4", "adjoint"), ("ltc", "dopri", "adjoint")]
+    configs = [
+        ("gru", "rk4", "bptt"),
+        ("ltc", "rk4", "bptt"),
+        ("ltc", "semi_implicit", "bptt"),
+        ("ltc", "euler", "bptt"),
+        ("ltc", "rk4", "adjoint"),
+        ("ltc", "dopri", "adjoint"),
+    ]
     if not args.quick:
         configs += [("ltc", "dopri", "bptt")] + [
-            (kind, solver, "bptt") for kind in ("ctrnn", "node", "rnnode") for solver in ("euler", "rk4", "dopri")]
-    print(f"fwd, fwd+bwd: RNN over batch {BATCH} x seq {SEQ}; upd: fwd+bwd of one cell step, batch {BATCH}; "
-          f"act: one step, {ENVS} envs. {UNITS} units, {N_IN} inputs, 6 unfolds, dopri rtol=atol=1e-3.\n"
-          f"Median of {repeats} calls in ms, (ratio to a GRUCell timed alternately); 'xla' = jit_compile=True.")
+            (kind, solver, "bptt") for kind in ("ctrnn", "node", "rnnode") for solver in ("euler", "rk4", "dopri")
+        ]
+    print(
+        f"fwd, fwd+bwd: RNN over batch {BATCH} x seq {SEQ}; upd: fwd+bwd of one cell step, batch {BATCH}; "
+        f"act: one step, {ENVS} envs. {UNITS} units, {N_IN} inputs, 6 unfolds, dopri rtol=atol=1e-3.\n"
+        f"Median of {repeats} calls in ms, (ratio to a GRUCell timed alternately); 'xla' = jit_compile=True."
+    )
     gru = benchmarks("gru", "rk4", "bptt")
     print(f"{'cell':6s} {'solver':13s} {'grad':7s}" + "".join(f"{name:>17s}" for name in gru))
     for kind, solver, grad in configs:
@@ -144,8 +156,12 @@ def main() -> None:
     print("\npeak extra memory of one gradient step (ltc, rk4), MiB, from the allocator's stats:")
     for grad in ("bptt", "adjoint"):
         mib = {u: measure_memory("ltc", "rk4", grad, u)["bytes"] / 2**20 for u in (6, 24, 96)}
-        print(f"  {grad:7s} " + "  ".join(f"x{u}: {m:7.2f}" for u, m in mib.items())
-              + f"   96/6 = {mib[96] / mib[6]:.2f}", flush=True)
+        print(
+            f"  {grad:7s} "
+            + "  ".join(f"x{u}: {m:7.2f}" for u, m in mib.items())
+            + f"   96/6 = {mib[96] / mib[6]:.2f}",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

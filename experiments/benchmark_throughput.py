@@ -9,6 +9,7 @@ whose time (mostly compiling) is printed on its own.
     python experiments/benchmark_throughput.py --policies ltc --envs 16
     python experiments/benchmark_throughput.py --policies gru,ltc --envs 16 --extra "--seq-len 8"
 """
+
 from __future__ import annotations
 
 import argparse
@@ -53,8 +54,12 @@ def measure(policy: str, num_envs: int, env: str, repeats: int, extra: list[str]
         first = time.perf_counter() - t
         rollout = lambda: runner.collect(steps_per_env)
         n = steps_per_env * num_envs
-        out = {"raw": median_rate(raw, n, repeats), "rollout": median_rate(rollout, n, repeats),
-               "train": median_rate(train, n, repeats), "first": first}
+        out = {
+            "raw": median_rate(raw, n, repeats),
+            "rollout": median_rate(rollout, n, repeats),
+            "train": median_rate(train, n, repeats),
+            "first": first,
+        }
         envs.close()
     return out
 
@@ -67,13 +72,18 @@ def main() -> None:
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--extra", default="", help="more derl_rnn.run flags, e.g. '--solver euler'")
     a = p.parse_args()
-    print(f"{'policy':8}{'envs':>5}{'raw/s':>10}{'rollout/s':>11}{'train/s':>10}{'rollout/raw':>13}"
-          f"{'train/raw':>11}{'first update s':>16}")
+    print(
+        f"{'policy':8}{'envs':>5}{'raw/s':>10}{'rollout/s':>11}{'train/s':>10}{'rollout/raw':>13}"
+        f"{'train/raw':>11}{'first update s':>16}"
+    )
     for policy in a.policies.split(","):
         for n in map(int, a.envs.split(",")):
             r = measure(policy, n, a.env, a.repeats, a.extra.split())
-            print(f"{policy:8}{n:>5}{r['raw']:>10,.0f}{r['rollout']:>11,.0f}{r['train']:>10,.0f}"
-                  f"{r['rollout'] / r['raw']:>13.2f}{r['train'] / r['raw']:>11.2f}{r['first']:>16.1f}", flush=True)
+            print(
+                f"{policy:8}{n:>5}{r['raw']:>10,.0f}{r['rollout']:>11,.0f}{r['train']:>10,.0f}"
+                f"{r['rollout'] / r['raw']:>13.2f}{r['train'] / r['raw']:>11.2f}{r['first']:>16.1f}",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":

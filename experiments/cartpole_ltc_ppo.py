@@ -11,13 +11,14 @@ env steps to convergence, the first step where that mean reaches 950.
 
     python experiments/cartpole_ltc_ppo.py [--quick | --tiny] [--workers N] [--seeds N]
 """
+
 import os
 import sys
 
 import numpy as np
 
-from derl_rnn.studies import experiment
 from derl_rnn.analysis.curves import first_reach, plot_curves, read_curve
+from derl_rnn.studies import experiment
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -28,19 +29,36 @@ def main(argv: list[str] | None = None) -> int:
     counts = experiment.pick(args, full=(5, 8, 16, 32), quick=(5, 16), tiny=(5,))
     seeds = range(experiment.pick(args, args.seeds, 1, 1))
     settings = {f"LTC {n}": ("ltc", n) for n in counts} | {"MLP 2x64": ("mlp", 64)}
-    specs = {label: [experiment.cartpole_run(args, f"{kind}{units}-s{s}", kind, units, steps, s) for s in seeds]
-             for label, (kind, units) in settings.items()}
+    specs = {
+        label: [experiment.cartpole_run(args, f"{kind}{units}-s{s}", kind, units, steps, s) for s in seeds]
+        for label, (kind, units) in settings.items()
+    }
     groups = experiment.train_groups(args, root, specs)
-    print(plot_curves(groups, os.path.join(root, "episode_length.png"), threshold=experiment.CONVERGED_LENGTH,
-                      title="InvertedPendulum-v5, report's reward: episode length (max 1000)"))
+    print(
+        plot_curves(
+            groups,
+            os.path.join(root, "episode_length.png"),
+            threshold=experiment.CONVERGED_LENGTH,
+            title="InvertedPendulum-v5, report's reward: episode length (max 1000)",
+        )
+    )
     rows = []
     for label, dirs in groups.items():
         reached = [first_reach(*read_curve(d), experiment.CONVERGED_LENGTH) for d in dirs]
         hits = [r for r in reached if r is not None]
-        rows.append((label, f"{len(hits)}/{len(dirs)}", int(np.mean(hits)) if hits else None,
-                     " ".join("-" if r is None else str(int(r)) for r in reached)))
-    experiment.write_table(os.path.join(root, "convergence.csv"),
-                           ("policy", "converged", "mean steps to 950", "steps to 950 per seed"), rows)
+        rows.append(
+            (
+                label,
+                f"{len(hits)}/{len(dirs)}",
+                int(np.mean(hits)) if hits else None,
+                " ".join("-" if r is None else str(int(r)) for r in reached),
+            )
+        )
+    experiment.write_table(
+        os.path.join(root, "convergence.csv"),
+        ("policy", "converged", "mean steps to 950", "steps to 950 per seed"),
+        rows,
+    )
     return 0 if any(groups.values()) else 1
 
 

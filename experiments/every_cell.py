@@ -12,6 +12,7 @@ the report's protocol (20 x 128 steps) and end-to-end env steps/s.
 
     python experiments/every_cell.py [--quick | --tiny] [--workers N] [--seeds N] [--kinds ltc,gru]
 """
+
 import os
 import sys
 
@@ -34,10 +35,16 @@ def summary_row(task: str, kind: str, dirs: list[str], failures: list[int]) -> t
     curves = [read_curve(d) for d in dirs]
     reached = [first_reach(x, y, experiment.CONVERGED_LENGTH) for x, y in curves]
     fmt = lambda values: " / ".join(values)  # noqa: E731
-    return (task, kind, f"{sum(r is not None for r in reached)}/{len(dirs)}",
-            fmt("-" if r is None else str(int(r)) for r in reached),
-            fmt(f"{y.max():.0f}" for _, y in curves), fmt(f"{y[-1]:.0f}" for _, y in curves),
-            fmt(str(f) for f in failures), f"{np.median([steps_per_s(d) for d in dirs]):.0f}")
+    return (
+        task,
+        kind,
+        f"{sum(r is not None for r in reached)}/{len(dirs)}",
+        fmt("-" if r is None else str(int(r)) for r in reached),
+        fmt(f"{y.max():.0f}" for _, y in curves),
+        fmt(f"{y[-1]:.0f}" for _, y in curves),
+        fmt(str(f) for f in failures),
+        f"{np.median([steps_per_s(d) for d in dirs]):.0f}",
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -49,28 +56,58 @@ def main(argv: list[str] | None = None) -> int:
     if bad:
         p.error(f"--kinds {bad[0]!r} is unknown; choose from {', '.join(POLICY_KINDS)}")
     root = experiment.root(args, __file__)
-    budgets = {"cartpole": experiment.pick(args, 200_000, 20_000, 256),
-               "masked": experiment.pick(args, 400_000, 20_000, 256)}
+    budgets = {
+        "cartpole": experiment.pick(args, 200_000, 20_000, 256),
+        "masked": experiment.pick(args, 400_000, 20_000, 256),
+    }
     seeds = range(experiment.pick(args, args.seeds, 1, 1))
     specs = {}
     for task, extra in TASKS.items():
         for kind in kinds:
             seq_len = 8 if task == "masked" and kind != "mlp" else 1
-            specs[(task, kind)] = [experiment.ppo_run(
-                args, f"{task}-{kind}-s{s}", reward="cartpole-report", policy=kind, total_steps=budgets[task],
-                seed=s, seq_len=seq_len, **extra) for s in seeds]
+            specs[(task, kind)] = [
+                experiment.ppo_run(
+                    args,
+                    f"{task}-{kind}-s{s}",
+                    reward="cartpole-report",
+                    policy=kind,
+                    total_steps=budgets[task],
+                    seed=s,
+                    seq_len=seq_len,
+                    **extra,
+                )
+                for s in seeds
+            ]
     groups = experiment.train_groups(args, root, specs)
     for task in TASKS:
-        print(plot_curves({kind: groups[(task, kind)] for kind in kinds}, os.path.join(root, f"{task}.png"),
-                          threshold=experiment.CONVERGED_LENGTH,
-                          title=f"InvertedPendulum-v5{', velocities masked' if task == 'masked' else ''}: "
-                                "episode length"))
+        print(
+            plot_curves(
+                {kind: groups[(task, kind)] for kind in kinds},
+                os.path.join(root, f"{task}.png"),
+                threshold=experiment.CONVERGED_LENGTH,
+                title=f"InvertedPendulum-v5{', velocities masked' if task == 'masked' else ''}: episode length",
+            )
+        )
     runs, eval_steps = experiment.pick(args, (20, 128), (20, 128), (2, 128))
-    rows = [summary_row(task, kind, dirs, [r.total for r in experiment.evaluate_runs(dirs, runs, eval_steps)])
-            for (task, kind), dirs in groups.items() if dirs]
-    experiment.write_table(os.path.join(root, "every_cell.csv"),
-                           ("task", "policy", "reached 950", "steps to 950 per seed", "best mean length",
-                            "final mean length", f"failures in {runs} x {eval_steps}", "steps/s"), rows)
+    rows = [
+        summary_row(task, kind, dirs, [r.total for r in experiment.evaluate_runs(dirs, runs, eval_steps)])
+        for (task, kind), dirs in groups.items()
+        if dirs
+    ]
+    experiment.write_table(
+        os.path.join(root, "every_cell.csv"),
+        (
+            "task",
+            "policy",
+            "reached 950",
+            "steps to 950 per seed",
+            "best mean length",
+            "final mean length",
+            f"failures in {runs} x {eval_steps}",
+            "steps/s",
+        ),
+        rows,
+    )
     return 0 if rows else 1
 
 

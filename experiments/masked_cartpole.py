@@ -10,11 +10,12 @@ masked task with LTC cells. Writes ``ROOT/episode_length.png`` and ``ROOT/failur
 
     python experiments/masked_cartpole.py [--quick | --tiny] [--workers N] [--seeds N]
 """
+
 import os
 import sys
 
-from derl_rnn.studies import experiment
 from derl_rnn.analysis.curves import plot_curves
+from derl_rnn.studies import experiment
 
 POLICIES = {"LTC 16": ("ltc", 16, 8), "GRU 16": ("gru", 16, 8), "MLP 2x64": ("mlp", 64, 1)}  # kind, units, L
 
@@ -26,16 +27,32 @@ def main(argv: list[str] | None = None) -> int:
     steps = experiment.pick(args, full=400_000, quick=20_000, tiny=256)
     seeds = range(experiment.pick(args, args.seeds, 1, 1))
     runs, eval_steps = experiment.pick(args, (20, 128), (20, 128), (2, 128))
-    specs = {label: [experiment.cartpole_run(args, f"{kind}{units}-s{s}", kind, units, steps, s,
-                                             mask_obs="2,3", seq_len=seq_len)
-                     for s in seeds] for label, (kind, units, seq_len) in POLICIES.items()}
+    specs = {
+        label: [
+            experiment.cartpole_run(args, f"{kind}{units}-s{s}", kind, units, steps, s, mask_obs="2,3", seq_len=seq_len)
+            for s in seeds
+        ]
+        for label, (kind, units, seq_len) in POLICIES.items()
+    }
     groups = experiment.train_groups(args, root, specs)
-    print(plot_curves(groups, os.path.join(root, "episode_length.png"), threshold=experiment.CONVERGED_LENGTH,
-                      title="InvertedPendulum-v5, velocities masked: episode length"))
-    rows = [(label, os.path.basename(d), r.total, round(r.mean_return, 1)) for label, dirs in groups.items()
-            for d, r in zip(dirs, experiment.evaluate_runs(dirs, runs, eval_steps))]
-    experiment.write_table(os.path.join(root, "failures.csv"),
-                           ("policy", "run", f"failures in {runs} x {eval_steps} steps", "mean return per run"), rows)
+    print(
+        plot_curves(
+            groups,
+            os.path.join(root, "episode_length.png"),
+            threshold=experiment.CONVERGED_LENGTH,
+            title="InvertedPendulum-v5, velocities masked: episode length",
+        )
+    )
+    rows = [
+        (label, os.path.basename(d), r.total, round(r.mean_return, 1))
+        for label, dirs in groups.items()
+        for d, r in zip(dirs, experiment.evaluate_runs(dirs, runs, eval_steps))
+    ]
+    experiment.write_table(
+        os.path.join(root, "failures.csv"),
+        ("policy", "run", f"failures in {runs} x {eval_steps} steps", "mean return per run"),
+        rows,
+    )
     return 0 if any(groups.values()) else 1
 
 

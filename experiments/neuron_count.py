@@ -10,14 +10,15 @@ had none). Writes ``ROOT/failures.png`` (one point per trained policy) and
 
     python experiments/neuron_count.py [--quick | --tiny] [--workers N] [--seeds N]
 """
+
 import os
 import sys
 
 import numpy as np
 from matplotlib.figure import Figure
 
-from derl_rnn.studies import experiment
 from derl_rnn.analysis.figures import save_figure
+from derl_rnn.studies import experiment
 
 
 def plot_failures(points: list[tuple[int, int]], path: str, runs: int, steps: int) -> str:
@@ -26,11 +27,13 @@ def plot_failures(points: list[tuple[int, int]], path: str, runs: int, steps: in
     fig = Figure(figsize=(7, 4.5), layout="constrained")
     ax = fig.add_subplot()
     jitter = np.random.default_rng(0).uniform(-0.15, 0.15, len(points))
-    ax.scatter([counts.index(n) + j for (n, _), j in zip(points, jitter)], [f for _, f in points],
-               s=30, alpha=0.8)
+    ax.scatter([counts.index(n) + j for (n, _), j in zip(points, jitter)], [f for _, f in points], s=30, alpha=0.8)
     ax.set_xticks(range(len(counts)), [str(n) for n in counts])
-    ax.set(xlabel="neurons", ylabel=f"failures in {runs} runs x {steps} steps",
-           title="LTC policies on the cart-pole: failures vs neuron count")
+    ax.set(
+        xlabel="neurons",
+        ylabel=f"failures in {runs} runs x {steps} steps",
+        title="LTC policies on the cart-pole: failures vs neuron count",
+    )
     ax.grid(alpha=0.3)
     return save_figure(fig, path)
 
@@ -45,10 +48,14 @@ def main(argv: list[str] | None = None) -> int:
     runs, eval_steps = experiment.pick(args, (20, 128), (20, 128), (2, 128))
     specs = {n: [experiment.cartpole_run(args, f"ltc{n}-s{s}", "ltc", n, steps, s) for s in seeds] for n in counts}
     groups = experiment.train_groups(args, root, specs)
-    rows = [(n, os.path.basename(d), r.total, round(r.mean_return, 1)) for n, dirs in groups.items()
-            for d, r in zip(dirs, experiment.evaluate_runs(dirs, runs, eval_steps))]
-    experiment.write_table(os.path.join(root, "failures.csv"),
-                           ("neurons", "run", "failures", "mean return per run"), sorted(rows))
+    rows = [
+        (n, os.path.basename(d), r.total, round(r.mean_return, 1))
+        for n, dirs in groups.items()
+        for d, r in zip(dirs, experiment.evaluate_runs(dirs, runs, eval_steps))
+    ]
+    experiment.write_table(
+        os.path.join(root, "failures.csv"), ("neurons", "run", "failures", "mean return per run"), sorted(rows)
+    )
     if rows:
         print(plot_failures([(n, f) for n, _, f, _ in rows], os.path.join(root, "failures.png"), runs, eval_steps))
     return 0 if rows else 1

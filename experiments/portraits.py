@@ -9,19 +9,19 @@ and the drawing of the cell's connections and time constants (fig. 9).
 
     python experiments/portraits.py [--quick | --tiny] [--run-dir RUN_DIR ...]
 """
+
 import os
 import sys
 
 from derl_rnn import checkpoint
-from derl_rnn.studies import experiment
 from derl_rnn.analysis.activations import plot_activations
 from derl_rnn.analysis.agent import Agent
 from derl_rnn.analysis.cell_drawing import draw_cell
 from derl_rnn.analysis.portraits import plot_portraits
 from derl_rnn.analysis.responses import plot_responses
+from derl_rnn.studies import experiment
 
-FIGURES = {"portraits": plot_portraits, "responses": plot_responses, "activations": plot_activations,
-           "cell": draw_cell}
+FIGURES = {"portraits": plot_portraits, "responses": plot_responses, "activations": plot_activations, "cell": draw_cell}
 
 
 def main(argv: list[str] | None = None) -> int:

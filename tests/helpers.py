@@ -1,4 +1,5 @@
 """Small configs and runners shared by the tests."""
+
 from derl_rnn.cli import parse_config
 from derl_rnn.config import TrainConfig
 from derl_rnn.trainer import Trainer

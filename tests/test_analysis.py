@@ -1,5 +1,6 @@
 """Evaluation and plots on small saved runs: a hand-built policy with a known failure count, and
 every figure drawn headless into a non-empty PNG."""
+
 import os
 
 import numpy as np
@@ -75,8 +76,9 @@ def test_render_writes_frames_or_says_why(pusher, tmp_path, monkeypatch):
         assert len(paths) == 4 and all(open(p, "rb").read(4) in (PNG, b"GIF8") for p in paths)
 
 
-@pytest.mark.parametrize("draw", [portraits.plot_portraits, responses.plot_responses,
-                                  activations.plot_activations, cell_drawing.draw_cell])
+@pytest.mark.parametrize(
+    "draw", [portraits.plot_portraits, responses.plot_responses, activations.plot_activations, cell_drawing.draw_cell]
+)
 def test_every_plot_writes_a_png(ltc, tmp_path, draw):
     path = draw(ltc, str(tmp_path / "sub" / "figure.png"))
     assert open(path, "rb").read(4) == PNG

@@ -3,6 +3,7 @@
 Small sizes and float64 where accuracy is the point; the whole file runs in well
 under a minute on two cores.
 """
+
 import dataclasses
 
 import keras
@@ -21,6 +22,7 @@ def solvers_of(kind):
 
 
 # ---- an independent numpy model of each cell ------------------------------------------------
+
 
 def softplus(v):
     return np.log1p(np.exp(v))
@@ -82,6 +84,7 @@ def data(seed=1, dtype=np.float64, state_scale=1.0):
 
 # ---- forward -----------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("kind,solver", [(k, s) for k in ODE_KINDS for s in solvers_of(k)])
 def test_forward_matches_numpy(kind, solver):
     """A 3-step sequence through keras.layers.RNN equals the numpy scheme step by step."""
@@ -114,6 +117,7 @@ def test_rk4_is_fourth_order():
 
 # ---- gradients ---------------------------------------------------------------------------
 
+
 def loss_and_grads(cell, seq, x0):
     """A scalar loss of a 3-step sequence and its gradient wrt inputs, x0 and weights."""
     seq, x0 = tf.convert_to_tensor(seq), tf.convert_to_tensor(x0)
@@ -124,8 +128,9 @@ def loss_and_grads(cell, seq, x0):
         probe = tf.reshape(tf.linspace(tf.constant(-1.0, out.dtype), 1.0, tf.size(out[0])), out.shape[1:])
         loss = tf.reduce_sum(out * probe)
     # zero, not None, for the state a Neural ODE ignores
-    grads = tape.gradient(loss, [seq, x0] + cell.trainable_variables,
-                          unconnected_gradients=tf.UnconnectedGradients.ZERO)
+    grads = tape.gradient(
+        loss, [seq, x0] + cell.trainable_variables, unconnected_gradients=tf.UnconnectedGradients.ZERO
+    )
     return loss, grads
 
 
@@ -135,7 +140,10 @@ def with_options(cell, **changes):
 
 
 GRAD_CASES = [(k, "rk4", g) for k in ODE_KINDS for g in ("bptt", "adjoint")] + [
-    ("ltc", "euler", "bptt"), ("ltc", "semi_implicit", "bptt"), ("ltc", "dopri", "bptt")]
+    ("ltc", "euler", "bptt"),
+    ("ltc", "semi_implicit", "bptt"),
+    ("ltc", "dopri", "bptt"),
+]
 
 
 @pytest.mark.parametrize("kind,solver,grad", GRAD_CASES)
@@ -197,9 +205,14 @@ def test_adjoint_matches_bptt(kind, solver):
 # ---- graphs, saving, validation ------------------------------------------------------------
 
 GRAPH_CASES = [
-    ("ltc", "rk4", "adjoint", False), ("node", "rk4", "adjoint", False), ("ltc", "dopri", "bptt", False),
-    ("ltc", "rk4", "bptt", True), ("ltc", "rk4", "adjoint", True), ("ltc", "semi_implicit", "bptt", True),
-    ("ltc", "dopri", "adjoint", True)]
+    ("ltc", "rk4", "adjoint", False),
+    ("node", "rk4", "adjoint", False),
+    ("ltc", "dopri", "bptt", False),
+    ("ltc", "rk4", "bptt", True),
+    ("ltc", "rk4", "adjoint", True),
+    ("ltc", "semi_implicit", "bptt", True),
+    ("ltc", "dopri", "adjoint", True),
+]
 
 
 @pytest.mark.parametrize("kind,solver,grad,jit", GRAPH_CASES)
@@ -224,8 +237,9 @@ def test_keras_file_round_trip(kind, tmp_path):
     """A model with RNN(cell) saved to .keras loads with its options and gives identical outputs."""
     keras.utils.set_random_seed(0)
     cell = make_cell(kind, UNITS, solver="euler", unfolds=3, rtol=1e-4)
-    model = keras.Sequential([keras.Input((SEQ, N_IN)), keras.layers.RNN(cell, return_sequences=True),
-                              keras.layers.Dense(2)])
+    model = keras.Sequential(
+        [keras.Input((SEQ, N_IN)), keras.layers.RNN(cell, return_sequences=True), keras.layers.Dense(2)]
+    )
     seq = data(dtype=np.float32)[0]
     model.save(tmp_path / "m.keras")
     loaded = keras.saving.load_model(tmp_path / "m.keras")
@@ -240,19 +254,22 @@ def test_every_kind_builds_and_steps(kind):
     assert out.shape == (BATCH, UNITS)
 
 
-@pytest.mark.parametrize("kind,options,message", [
-    ("ltc", dict(solver="midpoint"), "midpoint"),
-    ("gru", dict(solver="midpoint"), "midpoint"),
-    ("ltc", dict(unfolds=0), "unfolds"),
-    ("ltc", dict(unfolds=2.5), "unfolds"),
-    ("ctrnn", dict(grad="reverse"), "reverse"),
-    ("node", dict(rtol=0.0), "rtol"),
-    ("rnnode", dict(atol=-1e-3), "atol"),
-    ("ltc", dict(dt=0), "dt"),
-    ("ctrnn", dict(solver="semi_implicit"), "LTC"),
-    ("ltc", dict(solver="semi_implicit", grad="adjoint"), "adjoint"),
-    ("mlp", {}, "mlp"),
-])
+@pytest.mark.parametrize(
+    "kind,options,message",
+    [
+        ("ltc", dict(solver="midpoint"), "midpoint"),
+        ("gru", dict(solver="midpoint"), "midpoint"),
+        ("ltc", dict(unfolds=0), "unfolds"),
+        ("ltc", dict(unfolds=2.5), "unfolds"),
+        ("ctrnn", dict(grad="reverse"), "reverse"),
+        ("node", dict(rtol=0.0), "rtol"),
+        ("rnnode", dict(atol=-1e-3), "atol"),
+        ("ltc", dict(dt=0), "dt"),
+        ("ctrnn", dict(solver="semi_implicit"), "LTC"),
+        ("ltc", dict(solver="semi_implicit", grad="adjoint"), "adjoint"),
+        ("mlp", {}, "mlp"),
+    ],
+)
 def test_bad_values_raise(kind, options, message):
     with pytest.raises(ValueError, match=message):
         make_cell(kind, UNITS, **options)

@@ -2,6 +2,7 @@
 
 Small sizes and float64 where accuracy is the point; runs in well under a minute on two cores.
 """
+
 import keras
 import numpy as np
 import pytest
@@ -33,6 +34,7 @@ def data(seed=1, dtype=np.float64):
 
 # ---- an independent numpy model ----------------------------------------------------------
 
+
 def sigmoid(v):
     return 1 / (1 + np.exp(-v))
 
@@ -43,7 +45,7 @@ def np_step(cell, x, inputs):
     for layer in cell.backbone:
         z = 1.7159 * np.tanh(0.666 * (z @ layer.kernel.numpy() + layer.bias.numpy()))
     k, b, n = cell.head_kernel.numpy(), cell.head_bias.numpy(), UNITS
-    head = [z @ k[:, i * n:(i + 1) * n] + b[i * n:(i + 1) * n] for i in range(k.shape[1] // n)]
+    head = [z @ k[:, i * n : (i + 1) * n] + b[i * n : (i + 1) * n] for i in range(k.shape[1] // n)]
     t = cell.dt
     if cell.mode == "pure":
         a, w_tau = cell.amplitude.numpy(), cell.w_tau.numpy()
@@ -77,13 +79,14 @@ def test_dt_is_the_elapsed_time_of_the_gate():
     assert not np.allclose(a(seq[:, 0], [x0])[0].numpy(), b(seq[:, 0], [x0])[0].numpy())
     for cell in (a, b):
         k, bias = cell.head_kernel.numpy(), cell.head_bias.numpy()
-        k[:, 2 * UNITS:3 * UNITS], bias[2 * UNITS:3 * UNITS] = 0, 0
+        k[:, 2 * UNITS : 3 * UNITS], bias[2 * UNITS : 3 * UNITS] = 0, 0
         cell.head_kernel.assign(k)
         cell.head_bias.assign(bias)
     np.testing.assert_allclose(a(seq[:, 0], [x0])[0].numpy(), b(seq[:, 0], [x0])[0].numpy(), rtol=1e-14)
 
 
 # ---- gradients ---------------------------------------------------------------------------
+
 
 def loss_and_grads(cell, seq, x0):
     seq, x0 = tf.convert_to_tensor(seq), tf.convert_to_tensor(x0)
@@ -119,13 +122,15 @@ def test_gradients_match_finite_differences(mode, layers):
 
 # ---- saving, construction ------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("mode", MODES)
 def test_keras_file_round_trip(mode, tmp_path):
     """A model with RNN(CfCCell) saved to .keras loads with its config and gives identical outputs."""
     keras.utils.set_random_seed(0)
     cell = CfCCell(UNITS, dt=0.5, mode=mode, backbone_units=6, backbone_layers=2)
-    model = keras.Sequential([keras.Input((SEQ, N_IN)), keras.layers.RNN(cell, return_sequences=True),
-                              keras.layers.Dense(2)])
+    model = keras.Sequential(
+        [keras.Input((SEQ, N_IN)), keras.layers.RNN(cell, return_sequences=True), keras.layers.Dense(2)]
+    )
     rng = np.random.default_rng(0)
     for v in model.weights:  # off the initial values, so a weight that failed to load would show
         v.assign(0.5 * rng.normal(size=v.shape))
@@ -149,17 +154,26 @@ def test_make_cell_passes_dt_and_ignores_the_solver_options():
         make_cell("cfc", UNITS, solver="midpoint")
 
 
-@pytest.mark.parametrize("kwargs,message", [
-    (dict(units=0), "units"), (dict(units=2.5), "units"), (dict(dt=0.0), "dt"), (dict(dt="1"), "dt"),
-    (dict(mode="minimal"), "minimal"), (dict(backbone_layers=-1), "backbone_layers"),
-    (dict(backbone_units=0), "backbone_units"), (dict(solver="rk4"), "solver"),
-])
+@pytest.mark.parametrize(
+    "kwargs,message",
+    [
+        (dict(units=0), "units"),
+        (dict(units=2.5), "units"),
+        (dict(dt=0.0), "dt"),
+        (dict(dt="1"), "dt"),
+        (dict(mode="minimal"), "minimal"),
+        (dict(backbone_layers=-1), "backbone_layers"),
+        (dict(backbone_units=0), "backbone_units"),
+        (dict(solver="rk4"), "solver"),
+    ],
+)
 def test_bad_values_raise(kwargs, message):
     with pytest.raises((ValueError, TypeError), match=message):
         CfCCell(**{"units": UNITS, **kwargs})
 
 
 # ---- ncps ----------------------------------------------------------------------------------
+
 
 class NcpsKerasFlavour(CfCCell):
     """ncps.keras leaves ff1 and ff2 linear; everything else is the same cell."""
@@ -178,18 +192,18 @@ def test_matches_ncps_with_copied_weights(mode, layers):
     """
     pytest.importorskip("ncps")
     from ncps.keras import CfCCell as NcpsCfCCell
+
     keras.utils.set_random_seed(0)
-    theirs = NcpsCfCCell(UNITS, mode=mode, activation="lecun_tanh", backbone_units=5, backbone_layers=layers,
-                         backbone_dropout=0.0)
+    theirs = NcpsCfCCell(
+        UNITS, mode=mode, activation="lecun_tanh", backbone_units=5, backbone_layers=layers, backbone_dropout=0.0
+    )
     theirs.build((None, N_IN))
     rng = np.random.default_rng(0)
     for v in theirs.weights:
         v.assign(0.5 * rng.normal(size=v.shape).astype(np.float32))
-    ours = (CfCCell if mode == "pure" else NcpsKerasFlavour)(UNITS, mode=mode, backbone_units=5,
-                                                             backbone_layers=layers)
+    ours = (CfCCell if mode == "pure" else NcpsKerasFlavour)(UNITS, mode=mode, backbone_units=5, backbone_layers=layers)
     ours.build((None, N_IN))
-    dense = [layer for layer in theirs.backbone_fn.layers if isinstance(layer, keras.layers.Dense)] \
-        if layers else []
+    dense = [layer for layer in theirs.backbone_fn.layers if isinstance(layer, keras.layers.Dense)] if layers else []
     for mine, their in zip(ours.backbone, dense, strict=True):
         mine.kernel.assign(their.kernel)
         mine.bias.assign(their.bias)
@@ -199,10 +213,12 @@ def test_matches_ncps_with_copied_weights(mode, layers):
         ours.w_tau.assign(theirs.w_tau[0])
         ours.amplitude.assign(theirs.A[0])
     else:
-        ours.head_kernel.assign(np.concatenate([theirs.ff1_kernel, theirs.ff2_kernel, theirs.time_a.kernel,
-                                                theirs.time_b.kernel], axis=-1))
-        ours.head_bias.assign(np.concatenate([theirs.ff1_bias, theirs.ff2_bias, theirs.time_a.bias,
-                                              theirs.time_b.bias]))
+        ours.head_kernel.assign(
+            np.concatenate([theirs.ff1_kernel, theirs.ff2_kernel, theirs.time_a.kernel, theirs.time_b.kernel], axis=-1)
+        )
+        ours.head_bias.assign(
+            np.concatenate([theirs.ff1_bias, theirs.ff2_bias, theirs.time_a.bias, theirs.time_b.bias])
+        )
     seq, x0 = data(dtype=np.float32)
     seq = np.concatenate([seq, seq[:, ::-1]], axis=1)  # 6 steps
     a = keras.layers.RNN(ours, return_sequences=True)(seq, initial_state=[x0]).numpy()
@@ -212,12 +228,30 @@ def test_matches_ncps_with_copied_weights(mode, layers):
 
 # ---- a policy ------------------------------------------------------------------------------
 
+
 def test_cfc_policy_acts_replays_its_sequences_and_trains():
     """--policy cfc: the training pass over sequences reproduces what was acted, and a PPO update
     (XLA-compiled, L = 4) moves every weight and stays finite."""
     from derl_rnn.algs import policy_terms
-    t = helpers.trainer("--env", "CartPole-v1", "--policy", "cfc", "--units", "8", "--num-envs", "3",
-                        "--seq-len", "4", "--epochs", "1", "--minibatches", "2", "--solver", "euler")
+
+    t = helpers.trainer(
+        "--env",
+        "CartPole-v1",
+        "--policy",
+        "cfc",
+        "--units",
+        "8",
+        "--num-envs",
+        "3",
+        "--seq-len",
+        "4",
+        "--epochs",
+        "1",
+        "--minibatches",
+        "2",
+        "--solver",
+        "euler",
+    )
     assert isinstance(t.policy.actor.cell, CfCCell) and t.policy.state_size == 16
     t.runner.reset(seed=0)
     ro = t.runner.collect(40)

@@ -1,4 +1,5 @@
 """The command line: defaults, boolean flags, one-line errors with exit status 2 and nothing on disk."""
+
 import json
 import os
 import subprocess
@@ -41,8 +42,15 @@ def test_the_python_config_equals_the_command_lines():
 
 
 def test_a_flat_config_json_of_an_earlier_version_still_loads():
-    old = {"alg": "ppo", "policy": "ltc", "units": 5, "solver": "euler", "cell_dt": 0.5, "resume": "",
-           "lr": 2e-4}  # earlier versions: ODE options beside the rest, and no newer fields
+    old = {
+        "alg": "ppo",
+        "policy": "ltc",
+        "units": 5,
+        "solver": "euler",
+        "cell_dt": 0.5,
+        "resume": "",
+        "lr": 2e-4,
+    }  # earlier versions: ODE options beside the rest, and no newer fields
     cfg = from_dict(old)
     assert (cfg.units, cfg.ode.solver, cfg.ode.dt, cfg.ode.unfolds, cfg.epochs) == (5, "euler", 0.5, 6, 10)
     with pytest.raises(ValueError, match="unknown setting 'bogus'"):
@@ -62,26 +70,29 @@ def test_every_field_has_help_text():
             assert len(field.metadata["help"]) > 10, field.name
 
 
-@pytest.mark.parametrize("flags, needle", [
-    (["--alg", "a2c"], "'a2c'"),
-    (["--policy", "transformer"], "'transformer'"),
-    (["--env", "NoSuchEnv-v9"], "'NoSuchEnv-v9'"),
-    (["--env", "tests.toy_envs:CountdownMulti-v0"], "MultiDiscrete"),
-    (["--num-envs", "0"], "--num-envs must be >= 1, got 0"),
-    (["--units", "0"], "--units must be >= 1, got 0"),
-    (["--total-steps", "-5"], "--total-steps must be >= 1"),
-    (["--gamma", "2"], "--gamma must be <= 1, got 2"),
-    (["--lr", "inf"], "--lr must be finite"),
-    (["--gae-lambda", "nan"], "--gae-lambda must be finite"),
-    (["--seed", "-1"], "--seed must be >= 0, got -1"),
-    (["--solver", "midpoint"], "--solver 'midpoint' is unknown"),
-    (["--lr", "abc"], "'abc'"),
-    (["--norm-obs", "maybe"], "'maybe'"),
-    (["--mask-obs", "7"], "index 7"),
-    (["--reward", "bogus"], "'bogus'"),
-    (["--critic", "none"], "--critic none"),
-    (["--resume", "/tmp/definitely-not-a-run"], "not a run folder"),
-])
+@pytest.mark.parametrize(
+    "flags, needle",
+    [
+        (["--alg", "a2c"], "'a2c'"),
+        (["--policy", "transformer"], "'transformer'"),
+        (["--env", "NoSuchEnv-v9"], "'NoSuchEnv-v9'"),
+        (["--env", "tests.toy_envs:CountdownMulti-v0"], "MultiDiscrete"),
+        (["--num-envs", "0"], "--num-envs must be >= 1, got 0"),
+        (["--units", "0"], "--units must be >= 1, got 0"),
+        (["--total-steps", "-5"], "--total-steps must be >= 1"),
+        (["--gamma", "2"], "--gamma must be <= 1, got 2"),
+        (["--lr", "inf"], "--lr must be finite"),
+        (["--gae-lambda", "nan"], "--gae-lambda must be finite"),
+        (["--seed", "-1"], "--seed must be >= 0, got -1"),
+        (["--solver", "midpoint"], "--solver 'midpoint' is unknown"),
+        (["--lr", "abc"], "'abc'"),
+        (["--norm-obs", "maybe"], "'maybe'"),
+        (["--mask-obs", "7"], "index 7"),
+        (["--reward", "bogus"], "'bogus'"),
+        (["--critic", "none"], "--critic none"),
+        (["--resume", "/tmp/definitely-not-a-run"], "not a run folder"),
+    ],
+)
 def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys, flags, needle):
     logdir = tmp_path / "runs"
     try:
@@ -96,8 +107,11 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys, flags
 
 
 def test_exit_status_of_the_real_command(tmp_path):
-    out = subprocess.run([sys.executable, "-m", "derl_rnn.run", "--policy", "nope", "--logdir", str(tmp_path)],
-                         capture_output=True, text=True)
+    out = subprocess.run(
+        [sys.executable, "-m", "derl_rnn.run", "--policy", "nope", "--logdir", str(tmp_path)],
+        capture_output=True,
+        text=True,
+    )
     assert out.returncode == 2
     assert out.stderr.strip().splitlines()[-1].startswith("python -m derl_rnn.run: error: --policy 'nope'")
     assert os.listdir(tmp_path) == []
@@ -114,11 +128,33 @@ def test_help_lists_every_flag_with_its_default(capsys):
 
 
 def test_config_json_and_tensorboard_curves_are_written(tmp_path):
-    assert main(["--env", "CartPole-v1", "--num-envs", "2", "--steps-per-env", "16", "--total-steps", "32",
-                 "--epochs", "1", "--minibatches", "1", "--logdir", str(tmp_path), "--run-name", "r"]) == 0
+    assert (
+        main(
+            [
+                "--env",
+                "CartPole-v1",
+                "--num-envs",
+                "2",
+                "--steps-per-env",
+                "16",
+                "--total-steps",
+                "32",
+                "--epochs",
+                "1",
+                "--minibatches",
+                "1",
+                "--logdir",
+                str(tmp_path),
+                "--run-name",
+                "r",
+            ]
+        )
+        == 0
+    )
     cfg = json.loads((tmp_path / "r" / "config.json").read_text())
     assert cfg["env"] == "CartPole-v1" and cfg["units"] == 64 and cfg["alg"] == "ppo"
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
     events = EventAccumulator(str(tmp_path / "r" / "tb")).Reload()
     tags = set(events.Tags()["tensors"]) | set(events.Tags()["scalars"])
     assert {"episode_return", "policy_loss", "approx_kl", "clip_frac", "explained_variance", "lr"} <= tags

@@ -1,5 +1,6 @@
 """Every experiment script runs end to end at its --tiny size and writes its figures and tables
 (the Acrobot one runs at --quick in test_sweep.py); bad flags stop them before any run."""
+
 import csv
 import importlib
 import os
@@ -12,8 +13,14 @@ TINY = {
     "cartpole_ltc_ppo": (["episode_length.png"], {"convergence.csv": ["LTC 5", "MLP 2x64"]}),
     "neuron_count": (["failures.png"], {"failures.csv": ["5", "6"]}),
     "masked_cartpole": (["episode_length.png"], {"failures.csv": ["LTC 16", "GRU 16", "MLP 2x64"]}),
-    "portraits": ([f"figures/ltc{n}-s0_{kind}.png" for n in (5, 32)
-                   for kind in ("portraits", "responses", "activations", "cell")], {}),
+    "portraits": (
+        [
+            f"figures/ltc{n}-s0_{kind}.png"
+            for n in (5, 32)
+            for kind in ("portraits", "responses", "activations", "cell")
+        ],
+        {},
+    ),
 }
 
 
@@ -33,9 +40,12 @@ def test_tiny_experiment_writes_its_figures_and_tables(script, tmp_path):
 def test_experiment_bad_flags_exit_2_with_one_line(tmp_path, capsys):
     import experiments.neuron_count as neuron_count
     import experiments.portraits as portraits
-    for main, argv, named in [(neuron_count.main, ["--seeds", "0"], "'0'"),
-                              (neuron_count.main, ["--workers", "two"], "'two'"),
-                              (portraits.main, ["--run-dir", str(tmp_path)], str(tmp_path))]:
+
+    for main, argv, named in [
+        (neuron_count.main, ["--seeds", "0"], "'0'"),
+        (neuron_count.main, ["--workers", "two"], "'two'"),
+        (portraits.main, ["--run-dir", str(tmp_path)], str(tmp_path)),
+    ]:
         with pytest.raises(SystemExit) as stop:
             main([*argv, "--root", str(tmp_path / "out")])
         assert stop.value.code == 2

@@ -6,6 +6,7 @@ change of the numbers is intended, regenerate the file and say why in the commit
 
     python -m tests.test_golden --write
 """
+
 import os
 import sys
 
@@ -31,9 +32,16 @@ def one_update() -> dict[str, np.ndarray]:
     lengths = np.array([4, 4, 3, 2, 4, 1])
     mask = (np.arange(L)[None] < lengths[:, None]).astype(np.float32)
     f32 = lambda *shape: rng.normal(size=shape).astype(np.float32)  # noqa: E731
-    batch = SequenceBatch(obs=f32(S, L, OBS) * mask[..., None], action=f32(S, L, 2), mask=mask,
-                          state0=f32(S, policy.state_size) * 0.5, ret=f32(S, L), logp=f32(S, L) - 2.0,
-                          value=f32(S, L), adv=f32(S, L))
+    batch = SequenceBatch(
+        obs=f32(S, L, OBS) * mask[..., None],
+        action=f32(S, L, 2),
+        mask=mask,
+        state0=f32(S, policy.state_size) * 0.5,
+        ret=f32(S, L),
+        logp=f32(S, L) - 2.0,
+        value=f32(S, L),
+        adv=f32(S, L),
+    )
     alg = PPO(policy, cfg)
     metrics = alg.update(batch, 0.25, np.random.default_rng(1))
     out = {f"weight/{i}": v.numpy() for i, v in enumerate(policy.weights)}

@@ -1,4 +1,5 @@
 """PPO and REINFORCE losses on a tiny padded batch, against numpy by hand."""
+
 import numpy as np
 import tensorflow as tf
 
@@ -12,8 +13,13 @@ REAL = MASK > 0
 
 def batch(**extra):
     zeros = tf.zeros(MASK.shape)
-    return SequenceBatch(obs=zeros[..., None], action=zeros, state0=zeros[:, :0], mask=tf.constant(MASK),
-                         **{k: tf.constant(v, tf.float32) for k, v in extra.items()})
+    return SequenceBatch(
+        obs=zeros[..., None],
+        action=zeros,
+        state0=zeros[:, :0],
+        mask=tf.constant(MASK),
+        **{k: tf.constant(v, tf.float32) for k, v in extra.items()},
+    )
 
 
 def test_ppo_loss_matches_hand_computation_and_ignores_padding():
@@ -25,9 +31,15 @@ def test_ppo_loss_matches_hand_computation_and_ignores_padding():
     new_v = np.array([[0.5, 2.0, 7.0], [1.0, 7.0, 7.0]])
     ent = np.array([[0.3, 0.1, 99.0], [0.2, 99.0, 99.0]])
     clip, vf, ec = 0.2, 0.5, 0.01
-    loss, stats = ppo_loss(tf.constant(logp, tf.float32), tf.constant(ent, tf.float32),
-                           tf.constant(new_v, tf.float32),
-                           batch(logp=old_logp, adv=adv, value=value, ret=ret), clip, vf, ec)
+    loss, stats = ppo_loss(
+        tf.constant(logp, tf.float32),
+        tf.constant(ent, tf.float32),
+        tf.constant(new_v, tf.float32),
+        batch(logp=old_logp, adv=adv, value=value, ret=ret),
+        clip,
+        vf,
+        ec,
+    )
     a = adv[REAL]
     a = (a - a.mean()) / (a.std() + 1e-8)
     ratio = np.exp(logp[REAL] - old_logp[REAL])
@@ -47,8 +59,7 @@ def test_reinforce_loss_matches_hand_computation():
     logp = np.array([[-1.0, -0.5, 7.0], [-2.0, 7.0, 7.0]])
     ret = np.array([[1.0, -1.0, 50.0], [0.5, 50.0, 50.0]])
     ent = np.array([[0.3, 0.1, 9.0], [0.2, 9.0, 9.0]])
-    loss, stats = reinforce_loss(tf.constant(logp, tf.float32), tf.constant(ent, tf.float32),
-                                 batch(ret=ret), 0.01)
+    loss, stats = reinforce_loss(tf.constant(logp, tf.float32), tf.constant(ent, tf.float32), batch(ret=ret), 0.01)
     pg = -(logp[REAL] * ret[REAL]).mean()
     np.testing.assert_allclose(float(stats["policy_loss"]), pg, rtol=1e-6)
     np.testing.assert_allclose(float(loss), pg - 0.01 * ent[REAL].mean(), rtol=1e-6)
@@ -56,6 +67,7 @@ def test_reinforce_loss_matches_hand_computation():
 
 def test_minibatches_cover_every_sequence_once_per_epoch_with_padding_spread_thin():
     from derl_rnn.algs.ppo import minibatch_indices, round_up
+
     assert [round_up(n) for n in (3, 8, 9, 15, 17, 33, 64, 65, 1000)] == [4, 8, 12, 16, 20, 40, 64, 80, 1024]
     assert len({round_up(n) for n in range(8, 12)}) == 2  # L > 1: a drifting count meets few shapes
     rng = np.random.default_rng(0)
@@ -73,6 +85,7 @@ def test_minibatches_cover_every_sequence_once_per_epoch_with_padding_spread_thi
 def test_loss_inputs_of_the_wrong_shape_are_refused_not_broadcast():
     """An (S, L, 1) value against (S, L) targets would broadcast to (S, L, L) without an error."""
     import pytest
+
     ones = np.ones(MASK.shape, np.float32)
     b = batch(logp=ones, adv=ones, value=ones, ret=ones)
     with pytest.raises(ValueError, match=r"values has shape \(2, 3, 1\)"):

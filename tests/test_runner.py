@@ -1,4 +1,5 @@
 """The runner: inner states reset at episode starts, truncation bootstrap values, episode stats."""
+
 import numpy as np
 import pytest
 
@@ -7,8 +8,18 @@ from tests.helpers import trainer
 
 
 def test_state_is_zero_exactly_at_episode_starts():
-    t = trainer("--env", "tests.toy_envs:Countdown-v0", "--policy", "gru", "--units", "8",
-                "--num-envs", "2", "--norm-obs", "false")
+    t = trainer(
+        "--env",
+        "tests.toy_envs:Countdown-v0",
+        "--policy",
+        "gru",
+        "--units",
+        "8",
+        "--num-envs",
+        "2",
+        "--norm-obs",
+        "false",
+    )
     t.runner.reset(seed=0)
     ro = t.runner.collect(9)
     norms = np.abs(ro.state).sum(-1)  # (T, N)
@@ -20,8 +31,9 @@ def test_state_is_zero_exactly_at_episode_starts():
 
 
 def test_truncated_steps_carry_the_value_of_the_final_observation():
-    t = trainer("--env", "tests.toy_envs:CountdownTrunc-v0", "--policy", "mlp", "--num-envs", "2",
-                "--norm-obs", "false")
+    t = trainer(
+        "--env", "tests.toy_envs:CountdownTrunc-v0", "--policy", "mlp", "--num-envs", "2", "--norm-obs", "false"
+    )
     t.runner.reset(seed=0)
     ro = t.runner.collect(6)
     trunc = ro.truncated[:, 0]
@@ -49,8 +61,7 @@ def test_box_actions_are_clipped_for_the_env_but_stored_raw():
 
 
 def test_masked_observation_entries_are_zero_and_async_envs_agree():
-    flags = ("--env", "tests.toy_envs:Countdown-v0", "--num-envs", "2", "--norm-obs", "false",
-             "--mask-obs", "0")
+    flags = ("--env", "tests.toy_envs:Countdown-v0", "--num-envs", "2", "--norm-obs", "false", "--mask-obs", "0")
     rollouts = []
     for asynchronous in ("false", "true"):
         t = trainer(*flags, "--asynchronous", asynchronous)
@@ -63,8 +74,20 @@ def test_masked_observation_entries_are_zero_and_async_envs_agree():
 
 
 def test_report_reward_trains_on_1_minus_q_u2_but_logs_the_envs_own_return():
-    t = trainer("--env", "InvertedPendulum-v5", "--num-envs", "1", "--reward", "cartpole-report",
-                "--control-penalty", "0.5", "--norm-obs", "false", "--norm-reward", "false")
+    t = trainer(
+        "--env",
+        "InvertedPendulum-v5",
+        "--num-envs",
+        "1",
+        "--reward",
+        "cartpole-report",
+        "--control-penalty",
+        "0.5",
+        "--norm-obs",
+        "false",
+        "--norm-reward",
+        "false",
+    )
     t.runner.reset(seed=0)
     ro = t.runner.collect(200)
     u = np.clip(ro.action[..., 0], -3, 3)
@@ -80,8 +103,10 @@ def test_report_reward_trains_on_1_minus_q_u2_but_logs_the_envs_own_return():
 def test_training_pass_over_sequences_reproduces_the_rollouts_log_probs_and_values(policy, seq_len):
     """Stored states, resets at episode starts, cutting and padding all agree with what was acted."""
     from derl_rnn.algs import policy_terms
-    t = trainer("--env", "CartPole-v1", "--policy", policy, "--units", "8", "--num-envs", "3",
-                "--seq-len", str(seq_len))
+
+    t = trainer(
+        "--env", "CartPole-v1", "--policy", policy, "--units", "8", "--num-envs", "3", "--seq-len", str(seq_len)
+    )
     t.runner.reset(seed=0)
     ro = t.runner.collect(40)  # several CartPole episodes end inside, one runs past the end
     assert ro.terminated.sum() >= 2
@@ -93,8 +118,24 @@ def test_training_pass_over_sequences_reproduces_the_rollouts_log_probs_and_valu
 
 
 def test_dopri_bptt_trains_without_xla_and_everything_else_with_it():
-    t = trainer("--env", "CartPole-v1", "--policy", "ltc", "--units", "3", "--num-envs", "2",
-                "--solver", "dopri", "--critic", "mlp", "--epochs", "1", "--minibatches", "2")
+    t = trainer(
+        "--env",
+        "CartPole-v1",
+        "--policy",
+        "ltc",
+        "--units",
+        "3",
+        "--num-envs",
+        "2",
+        "--solver",
+        "dopri",
+        "--critic",
+        "mlp",
+        "--epochs",
+        "1",
+        "--minibatches",
+        "2",
+    )
     assert not t.policy.xla_differentiable
     t.runner.reset(seed=0)
     metrics = t.alg.update(t.alg.prepare(t.runner.collect(4)), 0.0, t.rng)

@@ -1,5 +1,6 @@
 """The launcher: finished runs are skipped, interrupted ones resumed, empty ones restarted; and an
 experiment's --quick size runs end to end through it."""
+
 import json
 import os
 
@@ -38,8 +39,9 @@ def test_plan_for_each_state_of_a_run_folder(tmp_path):
     assert plan(spec("late", 1000), root) == ["--resume", late]
     assert plan(spec("finished", 2000), root) == ["--resume", os.path.join(root, "finished"), "--total-steps", "2000"]
     empty = fake_run(root, "empty", 1000, [])
-    assert plan(spec("empty", 1000), root) == to_argv(ReinforceConfig(units=4, total_steps=1000, logdir=root,
-                                                                      run_name="empty"))
+    assert plan(spec("empty", 1000), root) == to_argv(
+        ReinforceConfig(units=4, total_steps=1000, logdir=root, run_name="empty")
+    )
     assert not os.path.exists(empty)
     assert plan(spec("new", 1000), root)[-1] == "new"
 
@@ -48,6 +50,7 @@ def test_quick_experiment_then_relaunch_skips_then_resumes(tmp_path, capsys):
     """The blog's experiment at its --quick size (two seeds of 20k steps, two workers, through the
     launcher); launched again nothing retrains; asked for more steps a run continues."""
     import experiments.acrobot_gru_reinforce as acrobot
+
     root = str(tmp_path)
     assert acrobot.main(["--quick", "--root", root]) == 0
     assert os.path.getsize(os.path.join(root, "episode_length.png")) > 0
@@ -68,4 +71,3 @@ def test_quick_experiment_then_relaunch_skips_then_resumes(tmp_path, capsys):
     assert launch([RunSpec("gru-s0", ReinforceConfig(total_steps=20500))], root) == {"gru-s0": 0}
     assert "resumed, exit 0" in capsys.readouterr().out
     assert checkpoint.read_info(run_dir)["step"] == 20_500
-

@@ -1,4 +1,5 @@
 """End to end: seeded determinism, checkpoint round trips, resume after SIGKILL, and runs that learn."""
+
 import csv
 import os
 import signal
@@ -13,8 +14,7 @@ from derl_rnn.checkpoint import load_policy
 from derl_rnn.logger import WALL_CLOCK
 from derl_rnn.run import main
 
-TINY = ["--env", "CartPole-v1", "--num-envs", "2", "--steps-per-env", "32", "--epochs", "2",
-        "--minibatches", "2"]
+TINY = ["--env", "CartPole-v1", "--num-envs", "2", "--steps-per-env", "32", "--epochs", "2", "--minibatches", "2"]
 
 
 def rows(run_dir):
@@ -28,22 +28,60 @@ def without_wall_clock(table):
 
 def test_same_seed_same_numbers(tmp_path):
     for name in ("a", "b"):
-        assert main(TINY + ["--policy", "gru", "--units", "8", "--total-steps", "256", "--seed", "3",
-                            "--logdir", str(tmp_path), "--run-name", name]) == 0
+        assert (
+            main(
+                TINY
+                + [
+                    "--policy",
+                    "gru",
+                    "--units",
+                    "8",
+                    "--total-steps",
+                    "256",
+                    "--seed",
+                    "3",
+                    "--logdir",
+                    str(tmp_path),
+                    "--run-name",
+                    name,
+                ]
+            )
+            == 0
+        )
     a, b = rows(tmp_path / "a"), rows(tmp_path / "b")
     assert len(a) == 4 and without_wall_clock(a) == without_wall_clock(b)
-    assert main(TINY + ["--policy", "gru", "--units", "8", "--total-steps", "256", "--seed", "4",
-                        "--logdir", str(tmp_path), "--run-name", "c"]) == 0
+    assert (
+        main(
+            TINY
+            + [
+                "--policy",
+                "gru",
+                "--units",
+                "8",
+                "--total-steps",
+                "256",
+                "--seed",
+                "4",
+                "--logdir",
+                str(tmp_path),
+                "--run-name",
+                "c",
+            ]
+        )
+        == 0
+    )
     assert without_wall_clock(rows(tmp_path / "c")) != without_wall_clock(a)
 
 
 def test_saved_policy_loads_without_the_trainer(tmp_path):
     from tests.helpers import trainer
+
     run_dir = str(tmp_path)
     t = trainer(*TINY, "--policy", "lstm", "--units", "8", run_dir=run_dir)
     t.runner.reset(seed=0)
     t.alg.update(t.alg.prepare(t.runner.collect(32)), 0.0, t.rng)  # weights and stats move off init
     from derl_rnn.trainer import write_config
+
     write_config(t.cfg, run_dir)
     t.save()
     policy, obs_norm, cfg = load_policy(run_dir)
@@ -58,10 +96,21 @@ def test_saved_policy_loads_without_the_trainer(tmp_path):
 
 def test_resume_after_sigkill_reaches_the_requested_steps_with_a_continuous_curve(tmp_path):
     run_dir = tmp_path / "r"
-    flags = TINY + ["--policy", "gru", "--units", "8", "--total-steps", "6400", "--logdir", str(tmp_path),
-                    "--run-name", "r"]
-    proc = subprocess.Popen([sys.executable, "-m", "derl_rnn.run", *flags],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    flags = TINY + [
+        "--policy",
+        "gru",
+        "--units",
+        "8",
+        "--total-steps",
+        "6400",
+        "--logdir",
+        str(tmp_path),
+        "--run-name",
+        "r",
+    ]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "derl_rnn.run", *flags], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
     deadline = time.time() + 120
     while time.time() < deadline and not (checkpoint.is_run(str(run_dir)) and len(rows(run_dir)) >= 3):
         time.sleep(0.2)
@@ -87,23 +136,70 @@ def test_resume_can_extend_total_steps_but_not_change_other_flags(tmp_path, caps
 
 
 def test_ppo_learns_cartpole_on_a_small_budget(tmp_path):
-    assert main(["--env", "CartPole-v1", "--policy", "mlp", "--num-envs", "4", "--steps-per-env", "128",
-                 "--epochs", "4", "--minibatches", "4", "--lr", "0.001", "--ent-coef", "0.01",
-                 "--total-steps", "30000", "--logdir", str(tmp_path), "--run-name", "r"]) == 0
+    assert (
+        main(
+            [
+                "--env",
+                "CartPole-v1",
+                "--policy",
+                "mlp",
+                "--num-envs",
+                "4",
+                "--steps-per-env",
+                "128",
+                "--epochs",
+                "4",
+                "--minibatches",
+                "4",
+                "--lr",
+                "0.001",
+                "--ent-coef",
+                "0.01",
+                "--total-steps",
+                "30000",
+                "--logdir",
+                str(tmp_path),
+                "--run-name",
+                "r",
+            ]
+        )
+        == 0
+    )
     curve = [float(r["episode_return"]) for r in rows(tmp_path / "r")]  # mean of the last 20 episodes
     assert curve[0] < 40 and max(curve) > 150 and curve[-1] > 100, curve
 
 
 def test_reinforce_gru_learns_cartpole_on_a_small_budget(tmp_path):
-    assert main(["--alg", "reinforce", "--env", "CartPole-v1", "--num-envs", "4", "--gamma", "0.99",
-                 "--total-steps", "30000", "--logdir", str(tmp_path), "--run-name", "r"]) == 0
+    assert (
+        main(
+            [
+                "--alg",
+                "reinforce",
+                "--env",
+                "CartPole-v1",
+                "--num-envs",
+                "4",
+                "--gamma",
+                "0.99",
+                "--total-steps",
+                "30000",
+                "--logdir",
+                str(tmp_path),
+                "--run-name",
+                "r",
+            ]
+        )
+        == 0
+    )
     curve = [float(r["episode_return"]) for r in rows(tmp_path / "r")]
     assert curve[0] < 40 and max(curve) > 100 and curve[-1] > 80, curve
 
 
 def test_non_finite_update_stops_with_a_clear_error():
     import pytest
+
     from tests.helpers import trainer
+
     t = trainer(*TINY, "--policy", "gru", "--units", "8")
     t.runner.reset(seed=0)
     batch = t.alg.prepare(t.runner.collect(8))

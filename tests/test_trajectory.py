@@ -1,4 +1,5 @@
 """Returns, advantages and sequence cutting against values worked out by hand."""
+
 import numpy as np
 
 from derl_rnn import trajectory
@@ -71,9 +72,9 @@ def test_sequences_cut_at_episode_boundaries_and_pad():
     idx, mask = trajectory.cut_sequences(done, np.ones((T, N), bool), L)
     flat = lambda t, n: t * N + n
     expected = [
-        [flat(0, 0), flat(1, 0), -1],           # episode shorter than L
+        [flat(0, 0), flat(1, 0), -1],  # episode shorter than L
         [flat(2, 0), flat(3, 0), flat(4, 0)],
-        [flat(5, 0), flat(6, 0), -1],           # ends on the last step
+        [flat(5, 0), flat(6, 0), -1],  # ends on the last step
         [flat(0, 1), flat(1, 1), flat(2, 1)],
         [flat(3, 1), flat(4, 1), flat(5, 1)],
         [flat(6, 1), -1, -1],
@@ -96,9 +97,19 @@ def test_gathered_batch_takes_each_sequences_stored_first_state():
     state = np.arange(T * N * 2, dtype=np.float32).reshape(T, N, 2)
     zeros = np.zeros((T, N), np.float32)
     obs = np.arange(T, dtype=np.float32).reshape(T, N, 1)
-    rollout = Rollout(obs=obs, state=state, action=zeros, logp=zeros, value=zeros, reward=zeros,
-                      terminated=done, truncated=np.zeros_like(done), final_value=zeros,
-                      valid=np.ones_like(done), last_value=np.zeros(N, np.float32))
+    rollout = Rollout(
+        obs=obs,
+        state=state,
+        action=zeros,
+        logp=zeros,
+        value=zeros,
+        reward=zeros,
+        terminated=done,
+        truncated=np.zeros_like(done),
+        final_value=zeros,
+        valid=np.ones_like(done),
+        last_value=np.zeros(N, np.float32),
+    )
     batch = SequenceBatch.gather(rollout, 3, ret=obs[..., 0] * 10)
     np.testing.assert_array_equal(batch.state0, [state[0, 0], state[2, 0]])
     np.testing.assert_array_equal(batch.obs[..., 0], [[0, 1, 0], [2, 3, 0]])

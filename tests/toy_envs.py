@@ -1,4 +1,5 @@
 """Tiny envs with known dynamics, registered so that ``gym.make('tests.toy_envs:Countdown-v0')`` works."""
+
 import gymnasium as gym
 import numpy as np
 
@@ -10,8 +11,7 @@ class Countdown(gym.Env):
     def __init__(self, length: int = 3, continuous: bool = False):
         self.length = length
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (2,), np.float32)
-        self.action_space = (gym.spaces.Box(-1, 1, (1,), np.float32) if continuous
-                             else gym.spaces.Discrete(2))
+        self.action_space = gym.spaces.Box(-1, 1, (1,), np.float32) if continuous else gym.spaces.Discrete(2)
 
     def _obs(self):
         return np.array([self.left, 1.0], np.float32)
@@ -29,6 +29,7 @@ class Countdown(gym.Env):
 gym.register("Countdown-v0", entry_point=Countdown)
 gym.register("CountdownTrunc-v0", entry_point=Countdown, kwargs={"length": 100}, max_episode_steps=4)
 gym.register("CountdownBox-v0", entry_point=Countdown, kwargs={"continuous": True})
+
 
 class _Multi(Countdown):
     """An action space no policy serves."""

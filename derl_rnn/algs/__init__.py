@@ -5,9 +5,11 @@ batch, compiling the update once, and refusing a non-finite update. A subclass s
 it trains on (``targets``), how its compiled update is built (``compile``) and called
 (``call``), and which metrics it returns.
 """
+
 from __future__ import annotations
 
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import keras
 import numpy as np
@@ -48,8 +50,9 @@ def check_finite(metrics: dict[str, float], where: str) -> None:
     """Stop before non-finite weights can reach a checkpoint."""
     bad = [k for k, v in metrics.items() if not np.isfinite(v)]
     if bad:
-        raise FloatingPointError(f"non-finite {', '.join(bad)} in {where}; the update was "
-                                 "stopped and no checkpoint was written after it")
+        raise FloatingPointError(
+            f"non-finite {', '.join(bad)} in {where}; the update was stopped and no checkpoint was written after it"
+        )
 
 
 class Algorithm:

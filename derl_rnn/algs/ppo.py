@@ -7,9 +7,11 @@ with an all-padding sequence, spread over the minibatches (at most about 1/4 of
 each): a rollout with a few more or fewer sequences reuses the compiled update
 instead of paying for a new XLA compile, which is seconds to minutes for a recurrent policy.
 """
+
 from __future__ import annotations
 
-from typing import Callable
+import functools
+from collections.abc import Callable
 
 import keras
 import numpy as np
@@ -21,12 +23,28 @@ from derl_rnn.config import PPOConfig
 from derl_rnn.data import Rollout, SequenceBatch
 
 
-def ppo_loss(logp: tf.Tensor, entropy: tf.Tensor, values: tf.Tensor, batch: SequenceBatch, clip: float,
-             vf_coef: float, ent_coef: float, clip_vloss: bool = True) -> tuple[tf.Tensor, dict[str, tf.Tensor]]:
+def ppo_loss(
+    logp: tf.Tensor,
+    entropy: tf.Tensor,
+    values: tf.Tensor,
+    batch: SequenceBatch,
+    clip: float,
+    vf_coef: float,
+    ent_coef: float,
+    clip_vloss: bool = True,
+) -> tuple[tf.Tensor, dict[str, tf.Tensor]]:
     """The PPO-Clip loss on one minibatch; every mean (advantage normalisation too) over real steps."""
     m = batch.mask
-    check_shapes(m, logp=logp, entropy=entropy, values=values, adv=batch.adv, ret=batch.ret,
-                 old_logp=batch.logp, old_value=batch.value)
+    check_shapes(
+        m,
+        logp=logp,
+        entropy=entropy,
+        values=values,
+        adv=batch.adv,
+        ret=batch.ret,
+        old_logp=batch.logp,
+        old_value=batch.value,
+    )
     adv = batch.adv
     mean = masked_mean(adv, m)
     std = tf.sqrt(masked_mean(tf.square(adv - mean), m))
@@ -41,9 +59,13 @@ def ppo_loss(logp: tf.Tensor, entropy: tf.Tensor, values: tf.Tensor, batch: Sequ
         v_err = tf.maximum(v_err, tf.square(v_clipped - batch.ret))
     value_loss = 0.5 * masked_mean(v_err, m)
     ent = masked_mean(entropy, m)
-    stats = {"policy_loss": policy_loss, "value_loss": value_loss, "entropy": ent,
-             "approx_kl": masked_mean(ratio - 1.0 - log_ratio, m),
-             "clip_frac": masked_mean(tf.cast(tf.abs(ratio - 1.0) > clip, tf.float32), m)}
+    stats = {
+        "policy_loss": policy_loss,
+        "value_loss": value_loss,
+        "entropy": ent,
+        "approx_kl": masked_mean(ratio - 1.0 - log_ratio, m),
+        "clip_frac": masked_mean(tf.cast(tf.abs(ratio - 1.0) > clip, tf.float32), m),
+    }
     return policy_loss + vf_coef * value_loss - ent_coef * ent, stats
 
 
@@ -60,8 +82,9 @@ def minibatch_indices(n: int, minibatches: int, epochs: int, rng: np.random.Gene
     entry of the shuffle, so the fill at its end is spread over the minibatches."""
     size = round_up(-(-n // minibatches))
     fill = np.full(size * minibatches - n, n)
-    return np.concatenate([np.concatenate([rng.permutation(n), fill]).reshape(size, minibatches).T
-                           for _ in range(epochs)]).astype(np.int32)
+    return np.concatenate(
+        [np.concatenate([rng.permutation(n), fill]).reshape(size, minibatches).T for _ in range(epochs)]
+    ).astype(np.int32)
 
 
 class PPO(Algorithm):
@@ -73,9 +96,15 @@ class PPO(Algorithm):
         return keras.optimizers.Adam(self.cfg.lr, epsilon=self.cfg.adam_eps)
 
     def targets(self, rollout: Rollout) -> dict[str, np.ndarray]:
-        adv, ret = trajectory.gae(rollout.reward, rollout.value, rollout.successor_values(),
-                                  rollout.terminated.astype(np.float32), rollout.done.astype(np.float32),
-                                  self.cfg.gamma, self.cfg.gae_lambda)
+        adv, ret = trajectory.gae(
+            rollout.reward,
+            rollout.value,
+            rollout.successor_values(),
+            rollout.terminated.astype(np.float32),
+            rollout.done.astype(np.float32),
+            self.cfg.gamma,
+            self.cfg.gae_lambda,
+        )
         return {"logp": rollout.logp, "value": rollout.value, "adv": adv, "ret": ret}
 
     def call(self, train: Callable, batch: SequenceBatch, progress: float, rng: np.random.Generator) -> tf.Tensor:
@@ -87,8 +116,7 @@ class PPO(Algorithm):
         perms = minibatch_indices(n, c.minibatches, c.epochs, rng)
         # the batch grows to minibatches x size too: XLA compiles for the shapes of all inputs
         fill = perms.shape[1] * c.minibatches - n
-        padded = {k: np.concatenate([v, np.zeros((fill,) + v.shape[1:], v.dtype)])
-                  for k, v in batch.arrays().items()}
+        padded = {k: np.concatenate([v, np.zeros((fill,) + v.shape[1:], v.dtype)]) for k, v in batch.arrays().items()}
         return train(padded, perms)
 
     def diagnostics(self, batch: SequenceBatch) -> dict[str, float]:
@@ -103,20 +131,21 @@ class PPO(Algorithm):
 
         def step(mb: SequenceBatch) -> tf.Tensor:
             with tf.GradientTape() as tape:
-                loss, stats = ppo_loss(*policy_terms(policy, mb), mb, c.clip, c.vf_coef,
-                                       c.ent_coef, c.clip_vloss)
+                loss, stats = ppo_loss(*policy_terms(policy, mb), mb, c.clip, c.vf_coef, c.ent_coef, c.clip_vloss)
             grads, norm = tf.clip_by_global_norm(tape.gradient(loss, variables), c.max_grad_norm)
             opt.apply(grads, variables)
             return tf.stack([stats[name] for name in self.metrics[:-1]] + [norm])
 
-        @tf.function(input_signature=[batch_signature(arrays), tf.TensorSpec((None, None), tf.int32)],
-                     jit_compile=c.jit and policy.xla_differentiable)
+        @tf.function(
+            input_signature=[batch_signature(arrays), tf.TensorSpec((None, None), tf.int32)],
+            jit_compile=c.jit and policy.xla_differentiable,
+        )
         def train(arrays, perms):
             total = tf.zeros(count)
             for i in tf.range(tf.shape(perms)[0]):
                 mb = SequenceBatch(**{key: tf.gather(v, perms[i]) for key, v in arrays.items()})
                 # a minibatch of padding alone (fewer sequences than minibatches) must not step Adam
-                total += tf.cond(tf.reduce_sum(mb.mask) > 0, lambda: step(mb), lambda: tf.zeros(count))
+                total += tf.cond(tf.reduce_sum(mb.mask) > 0, functools.partial(step, mb), lambda: tf.zeros(count))
             return total / float(c.epochs * c.minibatches)
 
         return train

@@ -1,8 +1,9 @@
 """Masked REINFORCE as in the blog: one episode per env per update, Monte-Carlo returns
 standardised within each episode, sequence-masked loss, entropy bonus, per-tensor clipping."""
+
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import keras
 import numpy as np
@@ -14,8 +15,9 @@ from derl_rnn.config import ReinforceConfig
 from derl_rnn.data import Rollout, SequenceBatch
 
 
-def reinforce_loss(logp: tf.Tensor, entropy: tf.Tensor, batch: SequenceBatch,
-                   ent_coef: float) -> tuple[tf.Tensor, dict[str, tf.Tensor]]:
+def reinforce_loss(
+    logp: tf.Tensor, entropy: tf.Tensor, batch: SequenceBatch, ent_coef: float
+) -> tuple[tf.Tensor, dict[str, tf.Tensor]]:
     m = batch.mask
     check_shapes(m, logp=logp, entropy=entropy, ret=batch.ret)
     policy_loss = -masked_mean(logp * batch.ret, m)
@@ -31,13 +33,15 @@ class Reinforce(Algorithm):
 
     def make_optimizer(self) -> keras.optimizers.Optimizer:
         c = self.cfg
-        return keras.optimizers.RMSprop(keras.optimizers.schedules.ExponentialDecay(
-            c.lr, c.lr_decay_every, c.lr_decay, staircase=True))
+        return keras.optimizers.RMSprop(
+            keras.optimizers.schedules.ExponentialDecay(c.lr, c.lr_decay_every, c.lr_decay, staircase=True)
+        )
 
     def targets(self, rollout: Rollout) -> dict[str, np.ndarray]:
         done = rollout.done
-        ret = trajectory.discounted_returns(rollout.reward, rollout.successor_values(),
-                                            rollout.terminated.astype(np.float32), done, self.cfg.gamma)
+        ret = trajectory.discounted_returns(
+            rollout.reward, rollout.successor_values(), rollout.terminated.astype(np.float32), done, self.cfg.gamma
+        )
         return {"ret": trajectory.standardize_per_episode(ret, trajectory.episode_ids(done), rollout.valid)}
 
     def compile(self, arrays: dict[str, np.ndarray]) -> Callable:

@@ -4,6 +4,7 @@ Top: the raw observation entries; middle: the action the env received; bottom: a
 heat map with one row per actor neuron, coloured along time by its state x_i.
 Oscillations in the top rows that the neurons track show what the cell encodes.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -20,7 +21,7 @@ def record_episode(agent: Agent, steps: int = 500, seed: int = 0) -> dict[str, n
         rec = rollout(agent, env, steps, seed=seed, until_end=True)
     finally:
         env.close()
-    rec["state"] = rec["state"][:, :agent.actor_size]
+    rec["state"] = rec["state"][:, : agent.actor_size]
     return rec
 
 
@@ -41,8 +42,15 @@ def plot_activations(agent: Agent, path: str, steps: int = 500, seed: int = 0) -
         axes[1].plot(t, action[:, i], lw=1, color="k")
     axes[1].set(ylabel="action")
     limit = float(np.max(np.abs(state))) or 1.0
-    image = axes[2].imshow(state.T, aspect="auto", cmap="coolwarm", vmin=-limit, vmax=limit,
-                           interpolation="nearest", extent=(-0.5, len(t) - 0.5, state.shape[1] + 0.5, 0.5))
+    image = axes[2].imshow(
+        state.T,
+        aspect="auto",
+        cmap="coolwarm",
+        vmin=-limit,
+        vmax=limit,
+        interpolation="nearest",
+        extent=(-0.5, len(t) - 0.5, state.shape[1] + 0.5, 0.5),
+    )
     axes[2].set(ylabel="neuron", xlabel="env step")
     # beside all three panels, so they keep one time axis
     fig.colorbar(image, ax=list(axes), label="neuron state x_i", location="right", shrink=0.6, pad=0.01)

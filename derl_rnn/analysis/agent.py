@@ -5,8 +5,8 @@ episode's inner state into a new episode or sends an unclipped action to the
 env measures a different policy from the one that was trained; ``Agent`` does
 those three things in one place, and ``rollout`` records what happens.
 """
-from __future__ import annotations
 
+from __future__ import annotations
 
 import gymnasium as gym
 import numpy as np
@@ -21,8 +21,9 @@ from derl_rnn.policy import ActorCritic
 class Agent:
     """A policy, its normalisation statistics and its config; acts in one env at a time."""
 
-    def __init__(self, policy: ActorCritic, obs_norm: ObsNormalizer, cfg: TrainConfig,
-                 deterministic: bool = True, seed: int = 0):
+    def __init__(
+        self, policy: ActorCritic, obs_norm: ObsNormalizer, cfg: TrainConfig, deterministic: bool = True, seed: int = 0
+    ):
         self.policy, self.obs_norm, self.cfg = policy, obs_norm, cfg
         self.generator = tf.random.Generator.from_seed(seed)
         self._act = policy.make_act(self.generator, deterministic=deterministic, jit=False)
@@ -33,7 +34,7 @@ class Agent:
         self.state = policy.initial_state(1)
 
     @classmethod
-    def load(cls, run_dir: str, deterministic: bool = True, seed: int = 0) -> "Agent":
+    def load(cls, run_dir: str, deterministic: bool = True, seed: int = 0) -> Agent:
         """Raises ValueError (one line) when ``run_dir`` is not a run folder."""
         return cls(*load_policy(run_dir), deterministic=deterministic, seed=seed)
 
@@ -45,8 +46,13 @@ class Agent:
     def make_env(self, render_mode: str | None = None) -> gym.Env:
         """The env as the run was trained on: same masking and reward."""
         cfg = self.cfg
-        return make_env(cfg.env, mask_obs=self.masked, reward=cfg.reward,
-                        control_penalty=cfg.control_penalty, render_mode=render_mode)
+        return make_env(
+            cfg.env,
+            mask_obs=self.masked,
+            reward=cfg.reward,
+            control_penalty=cfg.control_penalty,
+            render_mode=render_mode,
+        )
 
     def reset(self, seed: int | None = None) -> None:
         """Zero inner state (a new episode); a seed also restarts the action sampling."""
@@ -72,16 +78,21 @@ class Agent:
         inner states (B, S))."""
         raw_obs = np.array(raw_obs, np.float32)
         raw_obs[:, self.masked] = 0.0
-        params, value, next_state = self.policy.step(tf.constant(self.obs_norm(raw_obs)),
-                                                     tf.constant(state, tf.float32))
+        params, value, next_state = self.policy.step(
+            tf.constant(self.obs_norm(raw_obs)), tf.constant(state, tf.float32)
+        )
         params = params.numpy()
-        action = (np.argmax(params, -1)[:, None] if self.policy.discrete
-                  else np.clip(params, self.action_space.low, self.action_space.high))
+        action = (
+            np.argmax(params, -1)[:, None]
+            if self.policy.discrete
+            else np.clip(params, self.action_space.low, self.action_space.high)
+        )
         return action, value.numpy(), next_state.numpy()
 
 
-def rollout(agent: Agent, env: gym.Env, steps: int, seed: int, until_end: bool = False,
-            frames: bool = False) -> dict[str, np.ndarray]:
+def rollout(
+    agent: Agent, env: gym.Env, steps: int, seed: int, until_end: bool = False, frames: bool = False
+) -> dict[str, np.ndarray]:
     """``steps`` env steps from ``env.reset(seed=seed)``. An ended episode resets the env (unseeded,
     so the seed's stream continues) and the inner state; ``until_end`` stops there instead.
     -> obs (T, D) raw, action (T, A), state (T, S) going into each step, value, reward,

@@ -8,6 +8,7 @@ own scale; connections under ``min_weight`` of that are left out to keep 32-neur
 cells legible. Neurons are coloured by their time constant tau, which only the
 continuous-time cells with a leak (LTC, CT-RNN) have.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -26,17 +27,34 @@ def cell_weights(agent: Agent) -> dict[str, np.ndarray]:
     """-> w_in (inputs, N), w_rec (N from, N to), w_out (N, outputs), tau (N,) of the actor's cell."""
     cell = getattr(agent.policy.actor, "cell", None)
     if cell is None or not hasattr(cell, "tau"):
-        raise ValueError(f"the cell drawing needs a cell with time constants (ltc or ctrnn); "
-                         f"policy {agent.cfg.policy!r} has none")
-    return {"w_in": cell.w_in.numpy(), "w_rec": cell.w_rec.numpy(),
-            "w_out": agent.policy.pi_head.kernel.numpy(), "tau": cell.tau.numpy()}
+        raise ValueError(
+            f"the cell drawing needs a cell with time constants (ltc or ctrnn); policy {agent.cfg.policy!r} has none"
+        )
+    return {
+        "w_in": cell.w_in.numpy(),
+        "w_rec": cell.w_rec.numpy(),
+        "w_out": agent.policy.pi_head.kernel.numpy(),
+        "tau": cell.tau.numpy(),
+    }
 
 
 def _edge(ax, start, end, weight: float, width: float, rad: float = 0.0) -> None:
     """``weight`` relative to the strongest of its kind, in [-1, 1]; ``width`` the line width of 1."""
-    ax.add_patch(FancyArrowPatch(start, end, arrowstyle="-|>", mutation_scale=8, shrinkA=8, shrinkB=8,
-                                 connectionstyle=f"arc3,rad={rad}", lw=width * (0.1 + abs(weight)),
-                                 color=WEIGHT_CMAP(0.5 + 0.5 * weight), alpha=0.8, zorder=1))
+    ax.add_patch(
+        FancyArrowPatch(
+            start,
+            end,
+            arrowstyle="-|>",
+            mutation_scale=8,
+            shrinkA=8,
+            shrinkB=8,
+            connectionstyle=f"arc3,rad={rad}",
+            lw=width * (0.1 + abs(weight)),
+            color=WEIGHT_CMAP(0.5 + 0.5 * weight),
+            alpha=0.8,
+            zorder=1,
+        )
+    )
 
 
 def _column(count: int, x: float) -> np.ndarray:
@@ -57,14 +75,25 @@ def draw_cell(agent: Agent, path: str, min_weight: float | None = None) -> str:
     inputs, outputs = _column(n_in, 0.0), _column(n_out, 4.0)
     fig = Figure(figsize=(9, 6), layout="constrained")
     ax = fig.add_subplot()
-    for name, (src, dst) in {"w_in": (inputs, neurons), "w_rec": (neurons, neurons),
-                             "w_out": (neurons, outputs)}.items():
+    for name, (src, dst) in {
+        "w_in": (inputs, neurons),
+        "w_rec": (neurons, neurons),
+        "w_out": (neurons, outputs),
+    }.items():
         weights = w[name]
         relative = weights / (float(np.max(np.abs(weights))) or 1.0)
         for i, j in zip(*np.nonzero(np.abs(relative) >= min_weight)):
             if name == "w_rec" and i == j:  # self-connection: a ring around the neuron
-                ax.add_patch(Circle(neurons[i], 1.5 * node, fill=False, lw=width * (0.1 + abs(relative[i, j])),
-                                    color=WEIGHT_CMAP(0.5 + 0.5 * relative[i, j]), zorder=1))
+                ax.add_patch(
+                    Circle(
+                        neurons[i],
+                        1.5 * node,
+                        fill=False,
+                        lw=width * (0.1 + abs(relative[i, j])),
+                        color=WEIGHT_CMAP(0.5 + 0.5 * relative[i, j]),
+                        zorder=1,
+                    )
+                )
             else:
                 _edge(ax, src[i], dst[j], relative[i, j], width, rad=0.25 if name == "w_rec" else 0.0)
     low, high = float(w["tau"].min()), float(w["tau"].max())
@@ -79,8 +108,12 @@ def draw_cell(agent: Agent, path: str, min_weight: float | None = None) -> str:
         ax.add_patch(Circle(pos, 0.07, color="0.3", zorder=3))
         ax.annotate(f"u{k}" if n_out > 1 else "u", pos + (0.12, 0), ha="left", va="center")
     fig.colorbar(cm.ScalarMappable(tau_norm, TAU_CMAP), ax=ax, label="time constant tau", shrink=0.6)
-    fig.colorbar(cm.ScalarMappable(colors.Normalize(-1, 1), WEIGHT_CMAP), ax=ax, shrink=0.6,
-                 label="weight / strongest of its kind")
+    fig.colorbar(
+        cm.ScalarMappable(colors.Normalize(-1, 1), WEIGHT_CMAP),
+        ax=ax,
+        shrink=0.6,
+        label="weight / strongest of its kind",
+    )
     ax.set(xlim=(-0.6, 4.6), ylim=(-1.2, 1.2), aspect="equal")
     ax.set_axis_off()
     ax.set_title(f"{agent.cfg.policy} cell, {n} neurons: inputs -> neurons -> motor outputs")

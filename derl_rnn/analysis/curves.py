@@ -5,12 +5,13 @@ every seed has data) and drawn as the mean with a band from the lowest to the hi
 seed, so settings compare by their spread and not by one lucky seed (and the band stays
 within what the runs reached, e.g. never above a 1000-step episode).
 """
+
 from __future__ import annotations
 
 import csv
 import glob
 import os
-from typing import Mapping, Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 from matplotlib.figure import Figure
@@ -55,8 +56,9 @@ def _from_tensorboard(tb_dir: str, x: str, y: str) -> tuple[np.ndarray, np.ndarr
     return np.array(xs, float), np.array([series[y][s] for s in steps])
 
 
-def mean_band(curves: Sequence[tuple[np.ndarray, np.ndarray]], points: int = 200
-              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def mean_band(
+    curves: Sequence[tuple[np.ndarray, np.ndarray]], points: int = 200
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """-> (grid, mean, lowest, highest across curves) over the x range every curve covers."""
     start = max(c[0][0] for c in curves)
     stop = min(c[0][-1] for c in curves)
@@ -71,8 +73,14 @@ def first_reach(x: np.ndarray, y: np.ndarray, threshold: float) -> float | None:
     return float(x[hit[0]]) if len(hit) else None
 
 
-def plot_curves(groups: Mapping[str, Sequence[str]], path: str, y: str = "episode_length", x: str = "step",
-                threshold: float | None = None, title: str = "") -> str:
+def plot_curves(
+    groups: Mapping[str, Sequence[str]],
+    path: str,
+    y: str = "episode_length",
+    x: str = "step",
+    threshold: float | None = None,
+    title: str = "",
+) -> str:
     """One mean-and-band line per label of ``groups`` (label -> run folders) -> the PNG's path."""
     fig = Figure(figsize=(8, 5), layout="constrained")
     ax = fig.add_subplot()
@@ -81,12 +89,15 @@ def plot_curves(groups: Mapping[str, Sequence[str]], path: str, y: str = "episod
         if not curves:
             continue
         grid, mean, low, high = mean_band(curves)
-        line, = ax.plot(grid, mean, label=f"{label} ({len(curves)} seed{'s' * (len(curves) > 1)})")
+        (line,) = ax.plot(grid, mean, label=f"{label} ({len(curves)} seed{'s' * (len(curves) > 1)})")
         ax.fill_between(grid, low, high, color=line.get_color(), alpha=0.25, lw=0)
     if threshold is not None:
         ax.axhline(threshold, color="k", ls=":", lw=1, label=f"{y.replace('_', ' ')} {threshold:g}")
-    ax.set(xlabel="env steps" if x == "step" else x.replace("_", " "), ylabel=y.replace("_", " "),
-           title=title or f"{y.replace('_', ' ')}: mean and range across seeds")
+    ax.set(
+        xlabel="env steps" if x == "step" else x.replace("_", " "),
+        ylabel=y.replace("_", " "),
+        title=title or f"{y.replace('_', ' ')}: mean and range across seeds",
+    )
     ax.legend(fontsize="small")
     ax.grid(alpha=0.3)
     return save_figure(fig, path)

@@ -4,6 +4,7 @@ Per policy: ``runs`` simulations with different seeds, ``steps`` env steps each;
 termination is a failure, counted, after which the env resets and the run continues,
 so one run can fail several times. Truncation (the time limit) resets without counting.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -30,9 +31,11 @@ class FailureReport:
     def lines(self) -> list[str]:
         """Human-readable summary, as the evaluate command prints it."""
         per_run = " ".join(str(f) for f in self.failures)
-        return [f"failures per run: {per_run}",
-                f"total failures: {self.total} in {len(self.failures)} runs",
-                f"mean return per run: {self.mean_return:.2f}"]
+        return [
+            f"failures per run: {per_run}",
+            f"total failures: {self.total} in {len(self.failures)} runs",
+            f"mean return per run: {self.mean_return:.2f}",
+        ]
 
 
 def failure_rate(agent: Agent, runs: int = RUNS, steps: int = STEPS, seed: int = 0) -> FailureReport:

@@ -3,6 +3,7 @@
 Figures are bare ``matplotlib.figure.Figure`` objects (never pyplot), so drawing
 needs no display and no global backend state; ``savefig`` renders with Agg.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -49,8 +50,11 @@ def obs_names(agent: Agent) -> tuple[str, ...]:
 def fixed_state(agent: Agent, state: np.ndarray | float, batch: int) -> np.ndarray:
     """The inner state every grid point starts from: a scalar for every entry, or a full vector."""
     size = agent.policy.state_size
-    vector = np.broadcast_to(np.asarray(state, np.float32), (size,)) if np.ndim(state) == 0 \
+    vector = (
+        np.broadcast_to(np.asarray(state, np.float32), (size,))
+        if np.ndim(state) == 0
         else np.asarray(state, np.float32)
+    )
     if vector.shape != (size,):
         raise ValueError(f"the inner state has {size} entries (actor then critic), got shape {vector.shape}")
     return np.tile(vector, (batch, 1))
@@ -62,11 +66,24 @@ def need_inner_state(agent: Agent, what: str) -> None:
         raise ValueError(f"{what} needs a recurrent policy; {agent.cfg.policy!r} has no inner state")
 
 
-def colour_map(fig: Figure, ax: Axes, values: np.ndarray, extent, label: str, cmap: str = "viridis",
-               limits: tuple[float, float] | None = None) -> None:
+def colour_map(
+    fig: Figure,
+    ax: Axes,
+    values: np.ndarray,
+    extent,
+    label: str,
+    cmap: str = "viridis",
+    limits: tuple[float, float] | None = None,
+) -> None:
     """``values`` (rows = y from bottom, columns = x) as an image over ``extent``, with a colour bar."""
-    image = ax.imshow(values, origin="lower", extent=extent, aspect="auto", cmap=cmap,
-                      **({"vmin": limits[0], "vmax": limits[1]} if limits else {}))
+    image = ax.imshow(
+        values,
+        origin="lower",
+        extent=extent,
+        aspect="auto",
+        cmap=cmap,
+        **({"vmin": limits[0], "vmax": limits[1]} if limits else {}),
+    )
     fig.colorbar(image, ax=ax, label=label)
 
 

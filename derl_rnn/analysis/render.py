@@ -5,6 +5,7 @@ MuJoCo picks its OpenGL backend from ``MUJOCO_GL`` when it is first imported: ``
 works, ``render_episode`` raises ``RenderError`` with a one-line reason instead of
 a traceback, so callers can skip rendering and carry on.
 """
+
 from __future__ import annotations
 
 import os
@@ -31,9 +32,10 @@ def render_episode(agent: Agent, out_dir: str, steps: int = 128, seed: int = 0, 
             env.close()
     except Exception as e:  # GL backends fail in many ways (AttributeError, FatalError, ImportError)
         reason = str(e).splitlines()[0] if str(e) else type(e).__name__
-        raise RenderError(f"rendering is not available here ({type(e).__name__}: {reason}); "
-                          f"try MUJOCO_GL=egl or MUJOCO_GL=osmesa (now {os.environ.get('MUJOCO_GL', 'unset')})"
-                          ) from None
+        raise RenderError(
+            f"rendering is not available here ({type(e).__name__}: {reason}); "
+            f"try MUJOCO_GL=egl or MUJOCO_GL=osmesa (now {os.environ.get('MUJOCO_GL', 'unset')})"
+        ) from None
     frames = rec["frame"]
     if frames.ndim != 4:
         raise RenderError(f"env {agent.cfg.env!r} returned no rgb frames")
@@ -57,6 +59,5 @@ def _gif(frames, path: str, fps: int) -> str:
         image.set_data(frames[i])
         return [image]
 
-    animation.FuncAnimation(fig, show, frames=len(frames), blit=True).save(
-        path, writer=animation.PillowWriter(fps=fps))
+    animation.FuncAnimation(fig, show, frames=len(frames), blit=True).save(path, writer=animation.PillowWriter(fps=fps))
     return path

@@ -15,6 +15,7 @@ step of length ``dt`` as ``OdeOptions`` say: the solver (euler, rk4, semi_implic
 solver, or the adjoint method, whose memory does not grow with the sub-steps).
 The README's results compare their accuracy, speed and memory.
 """
+
 import dataclasses
 import functools
 from typing import Any
@@ -25,15 +26,20 @@ from derl_rnn.cells.cfc import CfCCell
 from derl_rnn.cells.ctrnn import CTRNNCell
 from derl_rnn.cells.ltc import LTCCell
 from derl_rnn.cells.node import NeuralODECell, RNNODECell
-from derl_rnn.config import CELL_KINDS, ODE_CELLS as ODE_CELL_KINDS, OdeOptions
+from derl_rnn.config import CELL_KINDS, OdeOptions
+from derl_rnn.config import ODE_CELLS as ODE_CELL_KINDS
 
-ODE_CELLS = {"ltc": LTCCell, "ltc_tanh": functools.partial(LTCCell, activation="tanh"), "ctrnn": CTRNNCell,
-             "node": NeuralODECell, "rnnode": RNNODECell}
+ODE_CELLS = {
+    "ltc": LTCCell,
+    "ltc_tanh": functools.partial(LTCCell, activation="tanh"),
+    "ctrnn": CTRNNCell,
+    "node": NeuralODECell,
+    "rnnode": RNNODECell,
+}
 if tuple(ODE_CELLS) != ODE_CELL_KINDS:  # config names the kinds for the command line; they must agree
     raise ImportError(f"cells implement {tuple(ODE_CELLS)}, config.ODE_CELLS names {ODE_CELL_KINDS}")
 
-__all__ = ["CELL_KINDS", "ODE_CELLS", "make_cell", "CfCCell", "CTRNNCell", "LTCCell", "NeuralODECell",
-           "RNNODECell"]
+__all__ = ["CELL_KINDS", "ODE_CELLS", "make_cell", "CfCCell", "CTRNNCell", "LTCCell", "NeuralODECell", "RNNODECell"]
 
 
 def make_cell(kind: str, units: int, ode: OdeOptions | None = None, **overrides: Any) -> keras.layers.Layer:

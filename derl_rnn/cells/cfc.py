@@ -23,6 +23,7 @@ authors' original TF code uses the lecun tanh. "pure" is ncps's version of the
 paper's direct solution: it takes (x0 - A) as -A and f(I) for f(-I), so x enters
 only through the backbone.
 """
+
 import numbers
 
 import keras
@@ -61,8 +62,15 @@ class CfCCell(keras.layers.Layer):
     # on ff1 and ff2; ncps.keras has none (tests/test_cfc.py matches it by setting the identity here)
     ff_activation = staticmethod(ops.tanh)
 
-    def __init__(self, units: int, dt: float = 1.0, mode: str = "default", backbone_units=None,
-                 backbone_layers: int = 1, **kwargs) -> None:
+    def __init__(
+        self,
+        units: int,
+        dt: float = 1.0,
+        mode: str = "default",
+        backbone_units=None,
+        backbone_layers: int = 1,
+        **kwargs,
+    ) -> None:
         super().__init__(**kwargs)
         self.units = self.state_size = self.output_size = _check_int("units", units, 1)
         if not isinstance(dt, numbers.Real) or isinstance(dt, bool) or not dt > 0:
@@ -72,22 +80,23 @@ class CfCCell(keras.layers.Layer):
         self.dt, self.mode = float(dt), mode
         # One backbone layer as wide as the state (ncps: one of 128, sized for its sequence models):
         # a 64-unit cell on a 4-d observation then has 21k weights, 1.6x a 64-unit GRU, where 128 gives 3.1x.
-        self.backbone_units = self.units if backbone_units is None else _check_int("backbone_units",
-                                                                                   backbone_units, 1)
+        self.backbone_units = self.units if backbone_units is None else _check_int("backbone_units", backbone_units, 1)
         self.backbone_layers = _check_int("backbone_layers", backbone_layers, 0)
 
     def build(self, input_shape) -> None:
         width = input_shape[-1] + self.units
         self.backbone = []
         for i in range(self.backbone_layers):
-            layer = keras.layers.Dense(self.backbone_units, activation=lecun_tanh, name=f"backbone{i}",
-                                       dtype=self.dtype_policy)
+            layer = keras.layers.Dense(
+                self.backbone_units, activation=lecun_tanh, name=f"backbone{i}", dtype=self.dtype_policy
+            )
             layer.build((None, width))
             self.backbone.append(layer)
             width = self.backbone_units
         heads = 1 if self.mode == "pure" else 4  # [ff1 | ff2 | t_a | t_b]
-        self.head_kernel = self.add_weight(shape=(width, heads * self.units), initializer=_glorot_blocks(heads),
-                                           name="head_kernel")
+        self.head_kernel = self.add_weight(
+            shape=(width, heads * self.units), initializer=_glorot_blocks(heads), name="head_kernel"
+        )
         self.head_bias = self.add_weight(shape=(heads * self.units,), initializer="zeros", name="head_bias")
         if self.mode == "pure":
             self.w_tau = self.add_weight(shape=(self.units,), initializer="zeros", name="w_tau")
@@ -112,5 +121,11 @@ class CfCCell(keras.layers.Layer):
         return [ops.zeros((batch_size, self.units), dtype=self.compute_dtype)]
 
     def get_config(self) -> dict:
-        return {**super().get_config(), "units": self.units, "dt": self.dt, "mode": self.mode,
-                "backbone_units": self.backbone_units, "backbone_layers": self.backbone_layers}
+        return {
+            **super().get_config(),
+            "units": self.units,
+            "dt": self.dt,
+            "mode": self.mode,
+            "backbone_units": self.backbone_units,
+            "backbone_layers": self.backbone_layers,
+        }

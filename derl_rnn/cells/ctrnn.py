@@ -7,6 +7,7 @@ The leak keeps x within tau of the origin (|x| <= tau in the long run), so the
 flow is stable for any weights; explicit solvers need h / tau below about 2
 (euler) or 2.8 (rk4), h = dt / unfolds.
 """
+
 import math
 
 import keras
@@ -23,8 +24,9 @@ class CTRNNCell(OdeCell):
 
     def build(self, input_shape) -> None:
         super().build(input_shape)
-        self.tau_raw = self.add_weight(shape=(self.units,), initializer=keras.initializers.Constant(_SOFTPLUS_INV_1),
-                                       name="tau_raw")
+        self.tau_raw = self.add_weight(
+            shape=(self.units,), initializer=keras.initializers.Constant(_SOFTPLUS_INV_1), name="tau_raw"
+        )
 
     @property
     def tau(self) -> tf.Tensor:

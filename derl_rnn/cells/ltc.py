@@ -17,12 +17,12 @@ Semi-implicit step (Hasani et al.'s fused solver): x <- (x + h f A) / (1 + h (1/
 Its denominator is >= 1 - h + h/tau > 0 for h <= 1, so it never divides by zero
 at dt / unfolds <= 1; it is cheaper than rk4 (one f per sub-step) but only first order.
 """
+
 import keras
 import tensorflow as tf
 
 from derl_rnn.cells.ctrnn import CTRNNCell
 from derl_rnn.cells.ode import Params
-
 
 ACTIVATIONS = {"sigmoid": tf.sigmoid, "tanh": tf.tanh}
 
@@ -45,8 +45,9 @@ class LTCCell(CTRNNCell):
 
     def build(self, input_shape) -> None:
         super().build(input_shape)
-        self.reversal = self.add_weight(shape=(self.units,), initializer=keras.initializers.RandomUniform(-1.0, 1.0),
-                                        name="reversal")
+        self.reversal = self.add_weight(
+            shape=(self.units,), initializer=keras.initializers.RandomUniform(-1.0, 1.0), name="reversal"
+        )
 
     def flow_params(self) -> list:
         return super().flow_params() + [tf.convert_to_tensor(self.reversal)]

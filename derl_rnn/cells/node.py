@@ -7,6 +7,7 @@ Both integrate dx/dt = f(x, I) = tanh(W_in I + W_rec x + b) over each env step.
 The flow is bounded (|dx/dt| < 1) but has no leak, so an RNN-ODE state can drift
 by up to dt per env step.
 """
+
 import keras
 import tensorflow as tf
 
@@ -28,8 +29,7 @@ class NeuralODECell(RNNODECell):
 
     def build(self, input_shape) -> None:
         super().build(input_shape)
-        self.w_proj = self.add_weight(shape=(input_shape[-1], self.units), initializer="glorot_uniform",
-                                      name="w_proj")
+        self.w_proj = self.add_weight(shape=(input_shape[-1], self.units), initializer="glorot_uniform", name="w_proj")
         self.b_proj = self.add_weight(shape=(self.units,), initializer="zeros", name="b_proj")
 
     def start_state(self, inputs: tf.Tensor, state: tf.Tensor) -> tf.Tensor:

@@ -27,12 +27,14 @@ inside ``keras.layers.RNN`` under ``tf.function`` a custom gradient that closes
 over variables fails to build its backward pass ("... in list of internal_captures
 but not in internal_capture_to_output").
 """
+
 from __future__ import annotations
 
 import dataclasses
 import functools
 import numbers
-from typing import Any, Callable, Optional, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import keras
 import tensorflow as tf
@@ -105,8 +107,9 @@ def _adjoint_solve(
                 with tf.GradientTape() as tape:
                     tape.watch([x, *wrt])
                     dx = f(x, wrt[0], wrt[1:])
-                vjps = tape.gradient(dx, [x, *wrt], output_gradients=a,
-                                     unconnected_gradients=tf.UnconnectedGradients.ZERO)
+                vjps = tape.gradient(
+                    dx, [x, *wrt], output_gradients=a, unconnected_gradients=tf.UnconnectedGradients.ZERO
+                )
                 return [dx] + [-g for g in vjps]
 
             start = [x1, dx1] + [tf.zeros_like(w) for w in wrt]
@@ -128,14 +131,17 @@ def _dopri_solve(f: Dynamics, x0: tf.Tensor, u: tf.Tensor, params: Params, optio
         return f(x, u, params)
 
     if options.grad == "adjoint":
-        results = solver.solve(ode_fn, t0, x0, solution_times=times,
-                               constants={"u": u, "params": tuple(params)})
+        results = solver.solve(ode_fn, t0, x0, solution_times=times, constants={"u": u, "params": tuple(params)})
     else:
         # TFP's public ``solve`` always differentiates by its adjoint; its
         # ``_solve`` is the same adaptive loop without that custom gradient, so
         # autodiff goes through the accepted and rejected Runge-Kutta steps.
-        results = solver._solve(ode_fn=functools.partial(ode_fn, u=u, params=tuple(params)),
-                                initial_time=t0, initial_state=x0, solution_times=times)
+        results = solver._solve(
+            ode_fn=functools.partial(ode_fn, u=u, params=tuple(params)),
+            initial_time=t0,
+            initial_state=x0,
+            solution_times=times,
+        )
     return results.states[-1]
 
 
@@ -145,7 +151,7 @@ def integrate(
     u: tf.Tensor,
     params: Params,
     options: OdeOptions,
-    semi_implicit_step: Optional[Step] = None,
+    semi_implicit_step: Step | None = None,
 ) -> tf.Tensor:
     """State after one env step of length ``options.dt``, starting from ``x0``."""
     params = tuple(params)
@@ -178,7 +184,7 @@ class OdeCell(keras.layers.Layer):
     from its input instead of the carried state.
     """
 
-    semi_implicit_step: Optional[Step] = None
+    semi_implicit_step: Step | None = None
 
     def __init__(self, units: int, **kwargs: Any) -> None:
         """``kwargs``: ``OdeOptions`` fields (solver, unfolds, grad, rtol, atol, dt), the rest for Keras."""
@@ -217,8 +223,14 @@ class OdeCell(keras.layers.Layer):
 
     def call(self, inputs, states):
         state = states[0] if isinstance(states, (list, tuple)) else states
-        x = integrate(self.dynamics, self.start_state(inputs, state), self.drive(inputs), self.flow_params(),
-                      self.options, self.semi_implicit_step)
+        x = integrate(
+            self.dynamics,
+            self.start_state(inputs, state),
+            self.drive(inputs),
+            self.flow_params(),
+            self.options,
+            self.semi_implicit_step,
+        )
         return x, [x]
 
     def get_initial_state(self, batch_size: int) -> list:

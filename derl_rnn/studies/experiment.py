@@ -6,12 +6,14 @@ minute (fewer runs, a few thousand steps, Euler with one sub-step for the ODE ce
 that only shows the pipeline works. Each size writes to its own root folder, so a
 quick run never resumes a full one.
 """
+
 from __future__ import annotations
 
 import argparse
 import csv
 import os
-from typing import Any, Mapping, Sequence, TypeVar
+from collections.abc import Mapping, Sequence
+from typing import Any, TypeVar
 
 from derl_rnn.analysis.agent import Agent
 from derl_rnn.analysis.failures import FailureReport, failure_rate
@@ -24,11 +26,13 @@ K = TypeVar("K")
 
 # The report's PPO settings on the MuJoCo cart-pole; the rest are derl_rnn's PPO defaults
 # (2048-step rollouts, 10 epochs x 32 minibatches, clip 0.2, Adam eps 1e-5, lr annealed to 0).
-REPORT_PPO: dict[str, Any] = dict(env="InvertedPendulum-v5", reward="cartpole-report", lr=2e-4, vf_coef=0.25,
-                                  ent_coef=0.0, max_grad_norm=0.5)
+REPORT_PPO: dict[str, Any] = dict(
+    env="InvertedPendulum-v5", reward="cartpole-report", lr=2e-4, vf_coef=0.25, ent_coef=0.0, max_grad_norm=0.5
+)
 # the smoke-test size: tiny rollouts and a cheap ODE step, so a run compiles and trains in seconds
-TINY_PPO: dict[str, Any] = dict(num_envs=2, steps_per_env=64, epochs=2, minibatches=2,
-                                ode=OdeOptions(solver="euler", unfolds=1))
+TINY_PPO: dict[str, Any] = dict(
+    num_envs=2, steps_per_env=64, epochs=2, minibatches=2, ode=OdeOptions(solver="euler", unfolds=1)
+)
 CONVERGED_LENGTH = 950.0  # the mean episode length (of 1000 at most) that counts as solved
 
 
@@ -67,8 +71,9 @@ def ppo_run(args: argparse.Namespace, name: str, **fields: Any) -> RunSpec:
     return RunSpec(name, PPOConfig(**{**fields, **(TINY_PPO if args.tiny else {})}))
 
 
-def cartpole_run(args: argparse.Namespace, name: str, policy: str, units: int, steps: int, seed: int,
-                 **extra: Any) -> RunSpec:
+def cartpole_run(
+    args: argparse.Namespace, name: str, policy: str, units: int, steps: int, seed: int, **extra: Any
+) -> RunSpec:
     """A PPO run on the report's cart-pole task with its settings (tiny: the smoke-test size)."""
     return ppo_run(args, name, **REPORT_PPO, policy=policy, units=units, total_steps=steps, seed=seed, **extra)
 
@@ -81,8 +86,7 @@ def _succeeded(statuses: dict[str, int]) -> list[str]:
     return [name for name, code in statuses.items() if code == 0]
 
 
-def train_groups(args: argparse.Namespace, root: str,
-                 specs: Mapping[K, Sequence[RunSpec]]) -> dict[K, list[str]]:
+def train_groups(args: argparse.Namespace, root: str, specs: Mapping[K, Sequence[RunSpec]]) -> dict[K, list[str]]:
     """Launch every run of every group (label -> runs, e.g. the seeds of one setting) ->
     label -> folders of the runs that trained to the end."""
     statuses = launch([spec for group in specs.values() for spec in group], root, args.workers)

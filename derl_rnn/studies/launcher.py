@@ -1,7 +1,8 @@
 """The launcher every experiment trains through: runs in parallel processes, restartable.
 
 Each run is ``python -m derl_rnn.run FLAGS --logdir ROOT --run-name NAME`` in its own
-process, its flags made from its config (``cli.to_argv``) (TensorFlow keeps per-process state, and a crash stays in its run), with
+process (TensorFlow keeps per-process state, and a crash stays in its run), its flags made
+from its config (``cli.to_argv``), with
 its output in ``ROOT/NAME.log``. Launching the same sweep again is always safe:
 
 - a finished run (its checkpoint's step has reached the requested total) is skipped;
@@ -9,6 +10,7 @@ its output in ``ROOT/NAME.log``. Launching the same sweep again is always safe:
   ``--resume``, with ``--total-steps`` when the sweep now asks for more;
 - a folder killed before its first checkpoint holds nothing to keep and starts over.
 """
+
 from __future__ import annotations
 
 import concurrent.futures
@@ -51,8 +53,9 @@ def _run(spec: RunSpec, root: str, args: list[str]) -> int:
     with open(os.path.join(root, spec.name + ".log"), "a") as log:
         log.write(f"$ python -m derl_rnn.run {' '.join(args)}\n")
         log.flush()
-        return subprocess.run([sys.executable, "-m", "derl_rnn.run", *args], stdout=log,
-                              stderr=subprocess.STDOUT).returncode
+        return subprocess.run(
+            [sys.executable, "-m", "derl_rnn.run", *args], stdout=log, stderr=subprocess.STDOUT
+        ).returncode
 
 
 def launch(specs: list[RunSpec], root: str, workers: int = 2) -> dict[str, int]:
@@ -68,12 +71,16 @@ def launch(specs: list[RunSpec], root: str, workers: int = 2) -> dict[str, int]:
         print(f"{name}: finished, skipped", flush=True)
     start = time.time()
     with concurrent.futures.ThreadPoolExecutor(max(1, workers)) as pool:
-        futures = {pool.submit(_run, spec, root, args): (name, args[0] == "--resume")
-                   for name, (spec, args) in todo.items() if args is not None}
+        futures = {
+            pool.submit(_run, spec, root, args): (name, args[0] == "--resume")
+            for name, (spec, args) in todo.items()
+            if args is not None
+        }
         for done in concurrent.futures.as_completed(futures):
             name, resumed = futures[done]
             status[name] = done.result()
             how = "resumed" if resumed else "trained"
-            print(f"{name}: {how}, exit {status[name]} ({time.time() - start:.0f} s; log {root}/{name}.log)",
-                  flush=True)
+            print(
+                f"{name}: {how}, exit {status[name]} ({time.time() - start:.0f} s; log {root}/{name}.log)", flush=True
+            )
     return {name: status[name] for name in names}
