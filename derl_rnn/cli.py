@@ -10,7 +10,7 @@ import argparse
 import dataclasses
 from typing import Any
 
-from derl_rnn.config import ALGS, CONFIGS, POLICY_KINDS, OdeOptions, TrainConfig, flag_name
+from derl_rnn.config import ALGS, CONFIGS, POLICY_KINDS, PRESETS, OdeOptions, TrainConfig, flag_name, with_preset
 
 
 def str2bool(text: str) -> bool:
@@ -48,12 +48,9 @@ def _help(field: dataclasses.Field) -> str:
     return text + " (default: %(default)s)"
 
 
-def add_config_flags(
-    p: argparse.ArgumentParser, cls: type[TrainConfig], policy: str | None, suppress: bool = False
-) -> None:
-    """One flag per field; the defaults shown are those of ``cls`` for ``policy``."""
-    defaults = cls(**({"policy": policy} if policy in POLICY_KINDS else {}))  # a bad one fails when parsed
-    for field, is_ode in config_fields(cls):
+def add_config_flags(p: argparse.ArgumentParser, defaults: TrainConfig, suppress: bool = False) -> None:
+    """One flag per field of ``defaults``'s class, with ``defaults``'s values as the defaults."""
+    for field, is_ode in config_fields(type(defaults)):
         default = getattr(defaults.ode if is_ode else defaults, field.name)
         kind = field.metadata["kind"]
         kw: dict[str, Any] = {} if suppress else {"default": default}
@@ -70,16 +67,24 @@ def add_config_flags(
 def parse_config(argv: list[str], prog: str = "python -m derl_rnn.run") -> tuple[TrainConfig, set[str], str]:
     """-> (the config, names of the flags given explicitly, the --resume folder or '').
     Bad values: one line, exit status 2."""
-    pre = Parser(add_help=False)
-    pre.add_argument("--alg", default="ppo")
-    pre.add_argument("--policy")
+    pre = Parser(add_help=False, prog=prog)
+    for name in ("--alg", "--policy", "--preset"):
+        pre.add_argument(name)
     known = pre.parse_known_args(argv)[0]
-    if known.alg not in ALGS:
-        Parser(prog=prog).error(f"--alg {known.alg!r} is unknown; choose from {', '.join(ALGS)}")
-    cls = CONFIGS[known.alg]
-    full, bare = build_parser(cls, known.policy, prog), build_parser(cls, known.policy, prog, suppress=True)
+    if known.preset and known.preset not in PRESETS:
+        pre.error(f"--preset {known.preset!r} is unknown; choose from {', '.join(PRESETS)}")
+    preset = PRESETS.get(known.preset or "", {})
+    alg = known.alg or preset.get("alg", "ppo")
+    if alg not in ALGS:
+        pre.error(f"--alg {alg!r} is unknown; choose from {', '.join(ALGS)}")
+    if preset and preset["alg"] != alg:
+        pre.error(f"--preset {known.preset!r} is for --alg {preset['alg']}, not {alg}")
+    policy = {"policy": known.policy} if known.policy in POLICY_KINDS else {}  # a bad one fails when parsed
+    defaults = with_preset(known.preset, **policy) if preset else CONFIGS[alg](**policy)
+    full, bare = build_parser(defaults, prog), build_parser(defaults, prog, suppress=True)
     args = full.parse_args(argv)
     given = set(vars(bare.parse_args(argv)))
+    cls = type(defaults)
     values = {f.name: getattr(args, f.name) for f, _ in config_fields(cls)}
     ode_names = {f.name for f in dataclasses.fields(OdeOptions)}
     try:
@@ -90,13 +95,13 @@ def parse_config(argv: list[str], prog: str = "python -m derl_rnn.run") -> tuple
     return cfg, given, args.resume
 
 
-def build_parser(
-    cls: type[TrainConfig], policy: str | None = None, prog: str = "python -m derl_rnn.run", suppress: bool = False
-) -> Parser:
+def build_parser(defaults: TrainConfig, prog: str = "python -m derl_rnn.run", suppress: bool = False) -> Parser:
+    """The training command line whose defaults are ``defaults`` (those of an --alg, --policy, --preset)."""
+    cls = type(defaults)
     p = Parser(
         prog=prog,
         description="Train a policy; every flag is a field of derl_rnn.config."
-        f"{cls.__name__} (the defaults shown are those of this --alg and --policy).",
+        f"{cls.__name__} (the defaults shown are those of this --alg, --policy and --preset).",
         argument_default=argparse.SUPPRESS if suppress else None,
     )
     p.add_argument(
@@ -108,17 +113,17 @@ def build_parser(
         **({} if suppress else {"default": ""}),
         help="continue RUN_DIR from its last checkpoint; only --total-steps may be given with it",
     )
-    add_config_flags(p, cls, policy, suppress)
+    add_config_flags(p, defaults, suppress)
     return p
 
 
 def to_argv(cfg: TrainConfig) -> list[str]:
     """Flags that make ``parse_config`` rebuild ``cfg``: every field that differs from its default."""
-    defaults = type(cfg)(policy=cfg.policy)
-    argv = ["--alg", cfg.alg, "--policy", cfg.policy]
+    defaults = with_preset(cfg.preset, policy=cfg.policy) if cfg.preset else type(cfg)(policy=cfg.policy)
+    argv = ["--alg", cfg.alg, "--policy", cfg.policy] + (["--preset", cfg.preset] if cfg.preset else [])
     for field, is_ode in config_fields(type(cfg)):
         ours, theirs = (cfg.ode, defaults.ode) if is_ode else (cfg, defaults)
         value = getattr(ours, field.name)
-        if field.name != "policy" and value != getattr(theirs, field.name):
+        if field.name not in ("policy", "preset") and value != getattr(theirs, field.name):
             argv += [flag_name(field), str(value).lower() if isinstance(value, bool) else str(value)]
     return argv

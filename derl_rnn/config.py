@@ -9,6 +9,7 @@ naming the flag, the value and what is allowed).
 
     from derl_rnn.config import PPOConfig
     cfg = PPOConfig(policy="ltc")          # ODE cells: 16 units and lr 1e-3 unless given
+    cfg = with_preset("cartpole-report", policy="ltc", units=32)   # named settings (derl_rnn/presets/)
 """
 
 from __future__ import annotations
@@ -17,6 +18,8 @@ import dataclasses
 import math
 import numbers
 from typing import Any, ClassVar
+
+from derl_rnn.presets import PRESETS
 
 # Names of the choices, here so that the command line can check them before TensorFlow loads;
 # derl_rnn.cells and derl_rnn.envs implement exactly these.
@@ -160,6 +163,9 @@ class TrainConfig:
     gamma: float = option(0.99, "discount factor of the returns", low=0, high=1)
     ent_coef: float = option(0.0, "entropy bonus coefficient", low=0)
     jit: bool = option(True, "XLA-compile the act step and the update (not the update of dopri + bptt)")
+    preset: str = option(
+        "", "the named settings this run started from (derl_rnn/presets/); '' = none", choices=("", *PRESETS)
+    )
     ode: OdeOptions = dataclasses.field(default_factory=OdeOptions, metadata={"help": "ODE cell options"})
 
     def __post_init__(self) -> None:
@@ -239,6 +245,13 @@ CONFIGS: dict[str, type[TrainConfig]] = {c.alg: c for c in (PPOConfig, Reinforce
 ALGS = tuple(CONFIGS)
 
 
+def with_preset(name: str, **overrides: Any) -> TrainConfig:
+    """The config of preset ``name`` with ``overrides`` (field values) on top."""
+    if name not in PRESETS:
+        raise ValueError(f"--preset {name!r} is unknown; choose from {', '.join(PRESETS)}")
+    return from_dict({**PRESETS[name], **overrides, "preset": name}, source=f"preset {name!r}")
+
+
 def from_dict(values: dict[str, Any], source: str = "config") -> TrainConfig:
     """A config from ``to_dict``'s form, or from the flat ``config.json`` of earlier versions
     (ODE options beside the rest, a ``resume`` entry); fields it lacks take their defaults."""
@@ -248,11 +261,12 @@ def from_dict(values: dict[str, Any], source: str = "config") -> TrainConfig:
         raise ValueError(f"{source}: alg {alg!r} is unknown; choose from {', '.join(ALGS)}")
     cls = CONFIGS[alg]
     values.pop("resume", None)  # earlier versions kept the command-line --resume in the config
-    ode = dict(values.pop("ode", {}))
-    for f in dataclasses.fields(OdeOptions):
-        old = "cell_dt" if f.name == "dt" else f.name
-        if old in values:
-            ode[f.name] = values.pop(old)
+    ode = values.pop("ode", {})
+    ode = dataclasses.asdict(ode) if isinstance(ode, OdeOptions) else dict(ode)
+    for f in dataclasses.fields(OdeOptions):  # flat, as earlier versions and presets write them
+        for name in (f.name, "cell_dt") if f.name == "dt" else (f.name,):
+            if name in values:
+                ode[f.name] = values.pop(name)
     known = {f.name for f in dataclasses.fields(cls)}
     unknown = sorted(set(values) - known)
     if unknown:

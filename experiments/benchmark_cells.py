@@ -1,5 +1,9 @@
 """Speed and memory of the continuous-time cells against a Keras GRUCell of the same width.
 
+Ours (LTC with rk4, semi-implicit, euler, adjoint and dopri; CfC; with the full run every
+ODE cell) and, when the ``ncps`` package is installed (``pip install -e ".[compare]"``),
+ncps.keras's LTC (6 unfolds) and CfC, each timed alternately with the GRU.
+
 Time: forward and forward+backward of keras.layers.RNN(cell) on a PPO-like
 minibatch (batch 64, sequence 16, 32 units, 4 inputs) in tf.function, with and
 without jit_compile, and a policy-like ``act`` step (16 envs, one step, forward).
@@ -13,7 +17,7 @@ reads tf.config.experimental.get_memory_info('CPU:0'); on a GPU the same call
 reads the GPU allocator. Process RSS would drown the figures in the ~0.5 GB
 runtime and tracemalloc does not see TF's allocations.
 
-    python experiments/benchmark_cells.py --quick   # GRU and LTC only, about 2 minutes on 2 cores
+    python experiments/benchmark_cells.py --quick   # GRU, LTC, CfC (and ncps's, if installed), a few minutes
     python experiments/benchmark_cells.py           # every cell and solver
 """
 
@@ -21,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import importlib.util
 import json
 import os
 import statistics
@@ -31,13 +36,27 @@ import time
 BATCH, SEQ, UNITS, N_IN, ENVS = 64, 16, 32, 4, 16
 
 
+def ncps_cell(kind: str):
+    """The Keras cells of the ncps package users know: its LTC (per-synapse, fully connected wiring,
+    fused solver, 6 unfolds) and its CfC with our CfC's backbone (one layer as wide as the state)."""
+    from ncps.keras import CfCCell, LTCCell
+    from ncps.wirings import FullyConnected
+
+    if kind == "ncps_ltc":
+        return LTCCell(FullyConnected(UNITS), ode_unfolds=6)
+    return CfCCell(UNITS, backbone_units=UNITS, backbone_layers=1, backbone_dropout=0.0)
+
+
 def build(kind: str, solver: str, grad: str, unfolds: int = 6):
     import keras
 
     from derl_rnn.cells import make_cell
 
     keras.utils.set_random_seed(0)
-    return keras.layers.RNN(make_cell(kind, UNITS, solver=solver, grad=grad, unfolds=unfolds))
+    if kind.startswith("ncps"):
+        return keras.layers.RNN(ncps_cell(kind))
+    options = {} if kind == "cfc" else dict(solver=solver, grad=grad, unfolds=unfolds)  # cfc has no solver
+    return keras.layers.RNN(make_cell(kind, UNITS, **options))
 
 
 def grad_step(layer, *state):
@@ -76,7 +95,8 @@ def benchmarks(kind: str, solver: str, grad: str) -> dict:
     seq = tf.random.normal((BATCH, SEQ, N_IN))
     rnn(seq)  # build
     cell, zeros = rnn.cell, lambda n: [tf.zeros((n, UNITS))]
-    no_xla_grad = kind != "gru" and not rnn.cell.options.xla_differentiable  # dopri + bptt
+    options = getattr(rnn.cell, "options", None)  # only derl_rnn's ODE cells have solver options
+    no_xla_grad = options is not None and not options.xla_differentiable  # dopri + bptt
     out = {}
     for jit, tag in ((False, "graph"), (True, "xla")):
         compiled = functools.partial(tf.function, jit_compile=jit)
@@ -113,7 +133,7 @@ def measure_memory(kind: str, solver: str, grad: str, unfolds: int) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--quick", action="store_true", help="GRU and LTC only, fewer repeats")
+    parser.add_argument("--quick", action="store_true", help="GRU, LTC, CfC (and ncps's cells) only, fewer repeats")
     parser.add_argument("--repeats", type=int, default=None, help="timed calls per figure (default 20, quick 7)")
     parser.add_argument(
         "--memory-child", nargs=4, metavar=("KIND", "SOLVER", "GRAD", "UNFOLDS"), help=argparse.SUPPRESS
@@ -131,7 +151,10 @@ def main() -> None:
         ("ltc", "euler", "bptt"),
         ("ltc", "rk4", "adjoint"),
         ("ltc", "dopri", "adjoint"),
+        ("cfc", "-", "-"),
     ]
+    if importlib.util.find_spec("ncps") is not None:  # pip install -e ".[compare]"
+        configs += [("ncps_ltc", "fused x6", "bptt"), ("ncps_cfc", "-", "-")]
     if not args.quick:
         configs += [("ltc", "dopri", "bptt")] + [
             (kind, solver, "bptt") for kind in ("ctrnn", "node", "rnnode") for solver in ("euler", "rk4", "dopri")
@@ -142,7 +165,7 @@ def main() -> None:
         f"Median of {repeats} calls in ms, (ratio to a GRUCell timed alternately); 'xla' = jit_compile=True."
     )
     gru = benchmarks("gru", "rk4", "bptt")
-    print(f"{'cell':6s} {'solver':13s} {'grad':7s}" + "".join(f"{name:>17s}" for name in gru))
+    print(f"{'cell':9s} {'solver':13s} {'grad':7s}" + "".join(f"{name:>17s}" for name in gru))
     for kind, solver, grad in configs:
         figures = []
         for name, bench in benchmarks(kind, solver, grad).items():
@@ -151,7 +174,7 @@ def main() -> None:
                 continue
             ms, ref = paired_medians(bench, gru[name], repeats)
             figures.append(f"{ms:9.2f} ({ms / ref:4.1f}x)")
-        print(f"{kind:6s} {solver:13s} {grad:7s}" + "".join(figures), flush=True)
+        print(f"{kind:9s} {solver:13s} {grad:7s}" + "".join(figures), flush=True)
 
     print("\npeak extra memory of one gradient step (ltc, rk4), MiB, from the allocator's stats:")
     for grad in ("bptt", "adjoint"):

@@ -85,6 +85,8 @@ def test_every_field_has_help_text():
         (["--gae-lambda", "nan"], "--gae-lambda must be finite"),
         (["--seed", "-1"], "--seed must be >= 0, got -1"),
         (["--solver", "midpoint"], "--solver 'midpoint' is unknown"),
+        (["--preset", "fastest"], "--preset 'fastest' is unknown"),
+        (["--preset", "cartpole-report", "--alg", "reinforce"], "is for --alg ppo"),
         (["--lr", "abc"], "'abc'"),
         (["--norm-obs", "maybe"], "'maybe'"),
         (["--mask-obs", "7"], "index 7"),
@@ -160,3 +162,19 @@ def test_config_json_and_tensorboard_curves_are_written(tmp_path):
     assert {"episode_return", "policy_loss", "approx_kl", "clip_frac", "explained_variance", "lr"} <= tags
     steps = [e.step for e in (events.Tensors("policy_loss") or events.Scalars("policy_loss"))]
     assert steps == [32]  # x-axis: env steps
+
+
+def test_a_preset_sets_defaults_that_flags_still_override():
+    from derl_rnn.config import with_preset
+
+    cfg = parse(["--preset", "cartpole-report", "--policy", "ltc", "--units", "5"])[0]
+    assert (cfg.preset, cfg.reward, cfg.lr, cfg.vf_coef, cfg.units) == (
+        "cartpole-report",
+        "cartpole-report",
+        2e-4,
+        0.25,
+        5,
+    )
+    assert cfg == with_preset("cartpole-report", policy="ltc", units=5)
+    assert parse(to_argv(cfg))[0] == cfg  # the launcher passes the preset on
+    assert parse(["--preset", "cartpole-report", "--lr", "0.001"])[0].lr == 1e-3

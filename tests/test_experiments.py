@@ -21,13 +21,18 @@ TINY = {
         ],
         {},
     ),
+    # two kinds stand for all nine: the script's loop is the same for each
+    "every_cell": (["cartpole.png", "masked.png"], {"every_cell.csv": ["cartpole"] * 2 + ["masked"] * 2}),
 }
+EXTRA = {"every_cell": ["--kinds", "mlp,ltc"]}
 
 
 @pytest.mark.parametrize("script", TINY)
 def test_tiny_experiment_writes_its_figures_and_tables(script, tmp_path):
     root = str(tmp_path)
-    assert importlib.import_module(f"experiments.{script}").main(["--tiny", "--root", root]) == 0
+    assert (
+        importlib.import_module(f"experiments.{script}").main(["--tiny", "--root", root, *EXTRA.get(script, [])]) == 0
+    )
     pngs, tables = TINY[script]
     for name in pngs:
         with open(os.path.join(root, name), "rb") as f:

@@ -18,7 +18,7 @@ from typing import Any, TypeVar
 from derl_rnn.analysis.agent import Agent
 from derl_rnn.analysis.failures import FailureReport, failure_rate
 from derl_rnn.cli import Parser, positive_int
-from derl_rnn.config import OdeOptions, PPOConfig
+from derl_rnn.config import OdeOptions, PPOConfig, with_preset
 from derl_rnn.studies.launcher import RunSpec, launch
 
 T = TypeVar("T")
@@ -26,9 +26,7 @@ K = TypeVar("K")
 
 # The report's PPO settings on the MuJoCo cart-pole; the rest are derl_rnn's PPO defaults
 # (2048-step rollouts, 10 epochs x 32 minibatches, clip 0.2, Adam eps 1e-5, lr annealed to 0).
-REPORT_PPO: dict[str, Any] = dict(
-    env="InvertedPendulum-v5", reward="cartpole-report", lr=2e-4, vf_coef=0.25, ent_coef=0.0, max_grad_norm=0.5
-)
+REPORT_PPO = "cartpole-report"  # the report's PPO settings and reward, a preset (derl_rnn/presets/cartpole.py)
 # the smoke-test size: tiny rollouts and a cheap ODE step, so a run compiles and trains in seconds
 TINY_PPO: dict[str, Any] = dict(
     num_envs=2, steps_per_env=64, epochs=2, minibatches=2, ode=OdeOptions(solver="euler", unfolds=1)
@@ -66,16 +64,17 @@ def root(args: argparse.Namespace, script: str) -> str:
     return os.path.join("runs", name + ("" if size(args) == "full" else f"-{size(args)}"))
 
 
-def ppo_run(args: argparse.Namespace, name: str, **fields: Any) -> RunSpec:
-    """A PPO run of these ``PPOConfig`` fields (tiny: at the smoke-test size)."""
-    return RunSpec(name, PPOConfig(**{**fields, **(TINY_PPO if args.tiny else {})}))
+def ppo_run(args: argparse.Namespace, name: str, preset: str = "", **fields: Any) -> RunSpec:
+    """A PPO run of these ``PPOConfig`` fields, from ``preset`` if given (tiny: at the smoke-test size)."""
+    fields = {**fields, **(TINY_PPO if args.tiny else {})}
+    return RunSpec(name, with_preset(preset, **fields) if preset else PPOConfig(**fields))
 
 
 def cartpole_run(
     args: argparse.Namespace, name: str, policy: str, units: int, steps: int, seed: int, **extra: Any
 ) -> RunSpec:
     """A PPO run on the report's cart-pole task with its settings (tiny: the smoke-test size)."""
-    return ppo_run(args, name, **REPORT_PPO, policy=policy, units=units, total_steps=steps, seed=seed, **extra)
+    return ppo_run(args, name, REPORT_PPO, policy=policy, units=units, total_steps=steps, seed=seed, **extra)
 
 
 def _succeeded(statuses: dict[str, int]) -> list[str]:
