@@ -88,6 +88,22 @@ def _check(obj: Any) -> None:
             raise ValueError(f"{name} {value!r} is unknown; choose from {', '.join(choices)}")
 
 
+def env_field(default: str) -> Any:
+    return option(default, "gymnasium id, or 'module:EnvName-v0' for your own registered env")
+
+
+def policy_field(default: str) -> Any:
+    return option(default, "actor network: mlp, gru, lstm, cfc or an ODE cell", choices=POLICY_KINDS)
+
+
+def critic_field(default: str) -> Any:
+    return option(
+        default,
+        "critic network: same (the actor's kind, own weights), none, or a policy kind",
+        choices=("same", "none", *POLICY_KINDS),
+    )
+
+
 @dataclasses.dataclass(frozen=True)
 class OdeOptions:
     """How a continuous-time cell integrates over one env step (ignored by mlp, gru and lstm; cfc, which
@@ -132,13 +148,9 @@ class TrainConfig:
     needs_critic: ClassVar[bool] = True
     POLICY_DEFAULTS: ClassVar[dict[str, dict[str, Any]]] = {"*": {"units": 64, "lr": 3e-4}}
 
-    env: str = option("InvertedPendulum-v5", "gymnasium id, or 'module:EnvName-v0' for your own registered env")
-    policy: str = option("mlp", "actor network: mlp, gru, lstm, cfc or an ODE cell", choices=POLICY_KINDS)
-    critic: str = option(
-        "same",
-        "critic network: same (the actor's kind, own weights), none, or a policy kind",
-        choices=("same", "none", *POLICY_KINDS),
-    )
+    env: str = env_field("InvertedPendulum-v5")
+    policy: str = policy_field("mlp")
+    critic: str = critic_field("same")
     units: int | None = option(None, "width (MLP: two layers of it)", low=1, kind=int)
     num_envs: int = option(16, "envs in the vector env", low=1)
     asynchronous: bool = option(False, "step the envs in subprocesses")
@@ -221,13 +233,9 @@ class ReinforceConfig(TrainConfig):
     needs_critic: ClassVar[bool] = False
     POLICY_DEFAULTS: ClassVar[dict[str, dict[str, Any]]] = {"*": {"units": 16, "lr": 0.01}}
 
-    env: str = option("Acrobot-v1", "gymnasium id, or 'module:EnvName-v0' for your own registered env")
-    policy: str = option("gru", "actor network: mlp, gru, lstm, cfc or an ODE cell", choices=POLICY_KINDS)
-    critic: str = option(
-        "none",
-        "critic network: none, same (the actor's kind, own weights), or a policy kind",
-        choices=("same", "none", *POLICY_KINDS),
-    )
+    env: str = env_field("Acrobot-v1")
+    policy: str = policy_field("gru")
+    critic: str = critic_field("none")
     num_envs: int = option(1, "envs in the vector env; each plays one episode per update", low=1)
     total_steps: int = option(500_000, "env steps to train for", low=1)
     steps_per_env: int = option(500, "the cap on one episode's length", low=1)

@@ -26,50 +26,18 @@ def without_wall_clock(table):
     return [{k: v for k, v in r.items() if k not in WALL_CLOCK} for r in table]
 
 
+def train(tmp_path, name: str, flags: str) -> int:
+    """``main`` on ``flags`` (one string) into ``tmp_path/name``."""
+    return main([*flags.split(), "--logdir", str(tmp_path), "--run-name", name])
+
+
 def test_same_seed_same_numbers(tmp_path):
+    gru = " ".join(TINY) + " --policy gru --units 8 --total-steps 256"
     for name in ("a", "b"):
-        assert (
-            main(
-                TINY
-                + [
-                    "--policy",
-                    "gru",
-                    "--units",
-                    "8",
-                    "--total-steps",
-                    "256",
-                    "--seed",
-                    "3",
-                    "--logdir",
-                    str(tmp_path),
-                    "--run-name",
-                    name,
-                ]
-            )
-            == 0
-        )
+        assert train(tmp_path, name, gru + " --seed 3") == 0
     a, b = rows(tmp_path / "a"), rows(tmp_path / "b")
     assert len(a) == 4 and without_wall_clock(a) == without_wall_clock(b)
-    assert (
-        main(
-            TINY
-            + [
-                "--policy",
-                "gru",
-                "--units",
-                "8",
-                "--total-steps",
-                "256",
-                "--seed",
-                "4",
-                "--logdir",
-                str(tmp_path),
-                "--run-name",
-                "c",
-            ]
-        )
-        == 0
-    )
+    assert train(tmp_path, "c", gru + " --seed 4") == 0
     assert without_wall_clock(rows(tmp_path / "c")) != without_wall_clock(a)
 
 
@@ -96,18 +64,7 @@ def test_saved_policy_loads_without_the_trainer(tmp_path):
 
 def test_resume_after_sigkill_reaches_the_requested_steps_with_a_continuous_curve(tmp_path):
     run_dir = tmp_path / "r"
-    flags = TINY + [
-        "--policy",
-        "gru",
-        "--units",
-        "8",
-        "--total-steps",
-        "6400",
-        "--logdir",
-        str(tmp_path),
-        "--run-name",
-        "r",
-    ]
+    flags = [*TINY, *"--policy gru --units 8 --total-steps 6400".split(), "--logdir", str(tmp_path), "--run-name", "r"]
     proc = subprocess.Popen(
         [sys.executable, "-m", "derl_rnn.run", *flags], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
     )
@@ -136,61 +93,15 @@ def test_resume_can_extend_total_steps_but_not_change_other_flags(tmp_path, caps
 
 
 def test_ppo_learns_cartpole_on_a_small_budget(tmp_path):
-    assert (
-        main(
-            [
-                "--env",
-                "CartPole-v1",
-                "--policy",
-                "mlp",
-                "--num-envs",
-                "4",
-                "--steps-per-env",
-                "128",
-                "--epochs",
-                "4",
-                "--minibatches",
-                "4",
-                "--lr",
-                "0.001",
-                "--ent-coef",
-                "0.01",
-                "--total-steps",
-                "30000",
-                "--logdir",
-                str(tmp_path),
-                "--run-name",
-                "r",
-            ]
-        )
-        == 0
-    )
+    flags = "--env CartPole-v1 --policy mlp --num-envs 4 --steps-per-env 128 --epochs 4 --minibatches 4 --lr 0.001"
+    assert train(tmp_path, "r", flags + " --ent-coef 0.01 --total-steps 30000") == 0
     curve = [float(r["episode_return"]) for r in rows(tmp_path / "r")]  # mean of the last 20 episodes
     assert curve[0] < 40 and max(curve) > 150 and curve[-1] > 100, curve
 
 
 def test_reinforce_gru_learns_cartpole_on_a_small_budget(tmp_path):
-    assert (
-        main(
-            [
-                "--alg",
-                "reinforce",
-                "--env",
-                "CartPole-v1",
-                "--num-envs",
-                "4",
-                "--gamma",
-                "0.99",
-                "--total-steps",
-                "30000",
-                "--logdir",
-                str(tmp_path),
-                "--run-name",
-                "r",
-            ]
-        )
-        == 0
-    )
+    flags = "--alg reinforce --env CartPole-v1 --num-envs 4 --gamma 0.99 --total-steps 30000"
+    assert train(tmp_path, "r", flags) == 0
     curve = [float(r["episode_return"]) for r in rows(tmp_path / "r")]
     assert curve[0] < 40 and max(curve) > 100 and curve[-1] > 80, curve
 
