@@ -117,3 +117,27 @@ def test_non_finite_update_stops_with_a_clear_error():
     t.policy.v_head.kernel.assign(np.full(t.policy.v_head.kernel.shape, np.nan, np.float32))
     with pytest.raises(FloatingPointError, match="non-finite .*value_loss.* no checkpoint"):
         t.alg.update(batch, 0.0, t.rng)
+
+
+def test_the_python_entry_point_trains_like_the_command_line(tmp_path):
+    """``derl_rnn.train(config)`` gives the run the same flags give."""
+    import derl_rnn
+    from derl_rnn.config import PPOConfig
+
+    flags = " ".join(TINY) + " --policy gru --units 8 --total-steps 128"
+    assert train(tmp_path, "cli", flags) == 0
+    cfg = PPOConfig(
+        env="CartPole-v1",
+        num_envs=2,
+        steps_per_env=32,
+        epochs=2,
+        minibatches=2,
+        policy="gru",
+        units=8,
+        total_steps=128,
+        logdir=str(tmp_path),
+        run_name="py",
+    )
+    assert derl_rnn.train(cfg) == str(tmp_path / "py")
+    assert without_wall_clock(rows(tmp_path / "py")) == without_wall_clock(rows(tmp_path / "cli"))
+    assert checkpoint.read_config(str(tmp_path / "py")) == cfg
