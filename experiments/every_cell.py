@@ -10,7 +10,7 @@ single steps as the memoryless reference). Writes ``ROOT/cartpole.png`` and
 env steps to it per seed, best and final mean length, failures of the final policies in
 the report's protocol (20 x 128 steps) and end-to-end env steps/s.
 
-    python experiments/every_cell.py [--quick | --tiny] [--workers N] [--seeds N] [--kinds ltc,gru]
+    python experiments/every_cell.py [--quick | --tiny] [--workers N] [--seeds N] [--kinds ltc,gru] [--tasks masked]
 """
 
 import os
@@ -50,11 +50,13 @@ def summary_row(task: str, kind: str, dirs: list[str], failures: list[int]) -> t
 def main(argv: list[str] | None = None) -> int:
     p = experiment.parser(__doc__)
     p.add_argument("--kinds", default=",".join(POLICY_KINDS), help="policy kinds, comma-separated")
+    p.add_argument("--tasks", default=",".join(TASKS), help="tasks, comma-separated")
     args = p.parse_args(argv)
-    kinds = [k for k in args.kinds.split(",") if k]
-    bad = [k for k in kinds if k not in POLICY_KINDS]
-    if bad:
-        p.error(f"--kinds {bad[0]!r} is unknown; choose from {', '.join(POLICY_KINDS)}")
+    kinds, tasks = [k for k in args.kinds.split(",") if k], [t for t in args.tasks.split(",") if t]
+    for flag, names, allowed in (("--kinds", kinds, POLICY_KINDS), ("--tasks", tasks, tuple(TASKS))):
+        bad = [n for n in names if n not in allowed]
+        if bad or not names:
+            p.error(f"{flag} {(bad or [''])[0]!r} is unknown; choose from {', '.join(allowed)}")
     root = experiment.root(args, __file__)
     budgets = {
         "cartpole": experiment.pick(args, 200_000, 20_000, 256),
@@ -62,7 +64,7 @@ def main(argv: list[str] | None = None) -> int:
     }
     seeds = range(experiment.pick(args, args.seeds, 1, 1))
     specs = {}
-    for task, extra in TASKS.items():
+    for task in tasks:
         for kind in kinds:
             seq_len = 8 if task == "masked" and kind != "mlp" else 1
             specs[(task, kind)] = [
@@ -74,12 +76,12 @@ def main(argv: list[str] | None = None) -> int:
                     total_steps=budgets[task],
                     seed=s,
                     seq_len=seq_len,
-                    **extra,
+                    **TASKS[task],
                 )
                 for s in seeds
             ]
     groups = experiment.train_groups(args, root, specs)
-    for task in TASKS:
+    for task in tasks:
         print(
             plot_curves(
                 {kind: groups[(task, kind)] for kind in kinds},
