@@ -13,13 +13,22 @@ PRESETS: dict[str, dict[str, Any]] = {
     "cartpole-report": dict(_TASK, lr=2e-4, vf_coef=0.25, ent_coef=0.0, max_grad_norm=0.5),
     # Many small updates at a high, constant learning rate (a hand-driven search over rollout size,
     # minibatches, lr and its annealing; every candidate is a row of the README's results). LTC 16:
-    # a mean length of 950 on the training curve within 30k steps in 3 of 3 seeds.
+    # a mean length of 950 on the training curve within 30k steps in seeds 0-2 (4 of 5 with seeds 3-4).
     "cartpole-ltc-fast": dict(
         _TASK, policy="ltc", num_envs=4, steps_per_env=64, minibatches=4, lr=3e-3, anneal_lr=False, total_steps=30_000
     ),
-    # The same for the MLP at lr 1e-3, 15k steps: the final policy holds every evaluation episode to 1000
-    # steps in 3 of 3 seeds (the training curve cannot show 950 by 15k: its 20 episodes alone need 19k).
+    # The same shape for an MLP of 2x32 at lr 3e-3, 15k steps: the final policy holds every evaluation
+    # episode to 1000 steps in 5 of 5 seeds (the training curve cannot show 950 by 15k: its 20 episodes
+    # alone need 19k steps).
     "cartpole-mlp-fast": dict(
-        _TASK, policy="mlp", num_envs=4, steps_per_env=64, minibatches=4, lr=1e-3, anneal_lr=False, total_steps=15_000
+        _TASK,
+        policy="mlp",
+        units=32,
+        num_envs=2,
+        steps_per_env=128,
+        minibatches=4,
+        lr=3e-3,
+        anneal_lr=False,
+        total_steps=15_000,
     ),
 }
