@@ -30,12 +30,19 @@ def softplus(v):
 
 def np_flow(kind, w, x, inputs):
     pre = inputs @ w["w_in"] + x @ w["w_rec"] + w["bias"]
-    if kind in ("node", "rnnode"):
+    if kind == "node":
         return np.tanh(pre)
+    if kind == "rnnode":
+        return np.tanh(pre) - x  # leak rate gamma = 1
     if kind == "ctrnn":
         return -x / softplus(w["tau_raw"]) + np.tanh(pre)
     f = ltc_activation(kind, pre)
-    return -x / softplus(w["tau_raw"]) + f * (w["reversal"] - x)
+    return -x * ltc_decay(kind, w) + f * (w["reversal"] - x)
+
+
+def ltc_decay(kind, w):
+    """The LTC's leak rate 1/tau, plus gamma = 1 for the tanh LTC."""
+    return 1 / softplus(w["tau_raw"]) + (1.0 if kind == "ltc_tanh" else 0.0)
 
 
 def ltc_activation(kind, pre):
@@ -59,7 +66,7 @@ def np_step(kind, w, x, inputs, solver, unfolds, dt=1.0):
             x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         else:
             g = ltc_activation(kind, inputs @ w["w_in"] + x @ w["w_rec"] + w["bias"])
-            x = (x + h * g * w["reversal"]) / (1 + h * (1 / softplus(w["tau_raw"]) + g))
+            x = (x + h * g * w["reversal"]) / (1 + h * (ltc_decay(kind, w) + g))
     return x
 
 
@@ -278,3 +285,24 @@ def test_bad_values_raise(kind, options, message):
 def test_bad_units_raise():
     with pytest.raises(ValueError, match="units"):
         make_cell("ltc", 0)
+
+
+def test_rnnode_state_stays_bounded_for_any_recurrent_weights():
+    """The RNN-ODE's leak keeps |x_i| <= 1 from a zero start over a long episode, even with large
+    random W_rec and inputs; without it the state drifts by up to dt per env step."""
+    cell = build_cell("rnnode", seed=3)
+    rng = np.random.default_rng(4)
+    cell.w_rec.assign(3.0 * rng.normal(size=(UNITS, UNITS)))
+    x = np.zeros((BATCH, UNITS))
+    for _ in range(300):
+        x = cell(5.0 * rng.normal(size=(BATCH, N_IN)), [x])[0].numpy()
+        assert np.abs(x).max() <= 1.0 + 1e-9
+
+
+def test_node_starts_from_zero_projection():
+    """At initialisation the Neural ODE's x(0) is 0 for every input, so its output is the flow alone,
+    within dt of the origin."""
+    cell = build_cell("node")
+    seq, x0 = data()
+    out = cell(seq[:, 0] * 10, [x0])[0].numpy()
+    assert np.abs(out).max() <= cell.options.dt

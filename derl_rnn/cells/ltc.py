@@ -10,8 +10,15 @@ weight. The effective decay rate is 1/tau_i + f_i.
 sigma is Hasani et al.'s sigmoid by default (kind "ltc"): f_i in (0, 1), so the
 decay rate stays positive and x_i is pulled towards f A / (1/tau + f), between 0
 and A_i, for any weights. The report's tanh (kind "ltc_tanh") lets the rate turn
-negative where f_i < -1/tau_i, and there x_i grows: the README's results show what
-that does to training.
+negative where f_i < -1/tau_i (possible once tau_i > 1), and there x_i grows
+exponentially: neurons ran away to |x| of 5-10 and the policy did not learn. So
+kind "ltc_tanh" adds a unit leak, as the RNN-ODE's:
+
+    dx_i/dt = -x_i / tau_i - gamma x_i + tanh(...) (A_i - x_i),  gamma = 1,
+
+whose decay rate 1/tau_i + gamma + f_i > 1/tau_i > 0 for any weights; it is the
+report's equation with 1/tau_i replaced by 1/tau_i + 1 (time constants below one
+env step at dt = 1), and the solvers below use that rate.
 
 Semi-implicit step (Hasani et al.'s fused solver): x <- (x + h f A) / (1 + h (1/tau + f)).
 Its denominator is >= 1 - h + h/tau > 0 for h <= 1, so it never divides by zero
@@ -25,6 +32,7 @@ from derl_rnn.cells.ctrnn import CTRNNCell
 from derl_rnn.cells.ode import Params
 
 ACTIVATIONS = {"sigmoid": tf.sigmoid, "tanh": tf.tanh}
+TANH_LEAK = 1.0  # gamma: the tanh LTC's extra leak, which keeps its decay rate above 1/tau
 
 
 @keras.saving.register_keras_serializable(package="derl_rnn")
@@ -50,7 +58,10 @@ class LTCCell(CTRNNCell):
         )
 
     def flow_params(self) -> list:
-        return super().flow_params() + [tf.convert_to_tensor(self.reversal)]
+        w_rec, inv_tau = super().flow_params()
+        if self.activation == "tanh":
+            inv_tau = inv_tau + TANH_LEAK
+        return [w_rec, inv_tau, tf.convert_to_tensor(self.reversal)]
 
     def dynamics(self, x: tf.Tensor, u: tf.Tensor, params: Params) -> tf.Tensor:
         w_rec, inv_tau, reversal = params
