@@ -13,7 +13,7 @@ import tensorflow as tf
 
 from derl_rnn.cells import CELL_KINDS, make_cell
 
-ODE_KINDS = ("ltc", "ltc_tanh", "ctrnn", "node", "rnnode")
+ODE_KINDS = ("ltc", "ltc_tanh", "ltc_centred", "ctrnn", "node", "rnnode")
 N_IN, UNITS, BATCH, SEQ = 3, 4, 2, 3
 
 
@@ -37,7 +37,12 @@ def np_flow(kind, w, x, inputs):
     if kind == "ctrnn":
         return -x / softplus(w["tau_raw"]) + np.tanh(pre)
     f = ltc_activation(kind, pre)
-    return -x * ltc_decay(kind, w) + f * (w["reversal"] - x)
+    return -x * ltc_decay(kind, w) + f * (w["reversal"] - x) + ltc_rest(kind, w)
+
+
+def ltc_rest(kind, w):
+    """The centred LTC's resting drive e / tau (0 for the others)."""
+    return w["rest"] / softplus(w["tau_raw"]) if kind == "ltc_centred" else 0.0
 
 
 def ltc_decay(kind, w):
@@ -66,7 +71,7 @@ def np_step(kind, w, x, inputs, solver, unfolds, dt=1.0):
             x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         else:
             g = ltc_activation(kind, inputs @ w["w_in"] + x @ w["w_rec"] + w["bias"])
-            x = (x + h * g * w["reversal"]) / (1 + h * (ltc_decay(kind, w) + g))
+            x = (x + h * (g * w["reversal"] + ltc_rest(kind, w))) / (1 + h * (ltc_decay(kind, w) + g))
     return x
 
 
@@ -306,3 +311,18 @@ def test_node_starts_from_zero_projection():
     seq, x0 = data()
     out = cell(seq[:, 0] * 10, [x0])[0].numpy()
     assert np.abs(out).max() <= cell.options.dt
+
+
+def test_centred_ltc_rests_at_zero_with_spread_time_constants():
+    """At its initial weights a zero input leaves a zero state at zero (the plain LTC's drifts to
+    about A/3); |A_i| = 2 for every neuron; tau_i within [1, 10]."""
+    keras.utils.set_random_seed(0)
+    cell, plain = make_cell("ltc_centred", 16), make_cell("ltc", 16)
+    zeros = tf.zeros((1, N_IN))
+    rest = cell(zeros, [tf.zeros((1, 16))])[0].numpy()
+    drift = plain(zeros, [tf.zeros((1, 16))])[0].numpy()
+    np.testing.assert_allclose(rest, 0.0, atol=1e-6)
+    assert np.abs(drift).max() > 0.05
+    np.testing.assert_array_equal(np.abs(cell.reversal.numpy()), 2.0)
+    tau = cell.tau.numpy()
+    assert tau.min() >= 1.0 - 1e-5 and tau.max() <= 10.0 + 1e-4 and tau.max() / tau.min() > 3

@@ -25,6 +25,7 @@ import keras
 from derl_rnn.cells.cfc import CfCCell
 from derl_rnn.cells.ctrnn import CTRNNCell
 from derl_rnn.cells.ltc import LTCCell
+from derl_rnn.cells.ltc_centred import CentredLTCCell
 from derl_rnn.cells.node import NeuralODECell, RNNODECell
 from derl_rnn.config import CELL_KINDS, OdeOptions
 from derl_rnn.config import ODE_CELLS as ODE_CELL_KINDS
@@ -32,6 +33,7 @@ from derl_rnn.config import ODE_CELLS as ODE_CELL_KINDS
 ODE_CELLS = {
     "ltc": LTCCell,
     "ltc_tanh": functools.partial(LTCCell, activation="tanh"),
+    "ltc_centred": CentredLTCCell,
     "ctrnn": CTRNNCell,
     "node": NeuralODECell,
     "rnnode": RNNODECell,
@@ -39,7 +41,17 @@ ODE_CELLS = {
 if tuple(ODE_CELLS) != ODE_CELL_KINDS:  # config names the kinds for the command line; they must agree
     raise ImportError(f"cells implement {tuple(ODE_CELLS)}, config.ODE_CELLS names {ODE_CELL_KINDS}")
 
-__all__ = ["CELL_KINDS", "ODE_CELLS", "make_cell", "CfCCell", "CTRNNCell", "LTCCell", "NeuralODECell", "RNNODECell"]
+__all__ = [
+    "CELL_KINDS",
+    "ODE_CELLS",
+    "make_cell",
+    "CfCCell",
+    "CentredLTCCell",
+    "CTRNNCell",
+    "LTCCell",
+    "NeuralODECell",
+    "RNNODECell",
+]
 
 
 def make_cell(kind: str, units: int, ode: OdeOptions | None = None, **overrides: Any) -> keras.layers.Layer:
