@@ -315,7 +315,7 @@ def test_node_starts_from_zero_projection():
 
 def test_centred_ltc_rests_at_zero_with_spread_time_constants():
     """At its initial weights a zero input leaves a zero state at zero (the plain LTC's drifts to
-    about A/3); |A_i| = 2 for every neuron; tau_i within [1, 10]."""
+    about A/3); |A_i| = 2.5 for every neuron; tau_i within [1, 10]."""
     keras.utils.set_random_seed(0)
     cell, plain = make_cell("ltc_centred", 16), make_cell("ltc", 16)
     zeros = tf.zeros((1, N_IN))
@@ -323,6 +323,6 @@ def test_centred_ltc_rests_at_zero_with_spread_time_constants():
     drift = plain(zeros, [tf.zeros((1, 16))])[0].numpy()
     np.testing.assert_allclose(rest, 0.0, atol=1e-6)
     assert np.abs(drift).max() > 0.05
-    np.testing.assert_array_equal(np.abs(cell.reversal.numpy()), 2.0)
+    np.testing.assert_array_equal(np.abs(cell.reversal.numpy()), 2.5)
     tau = cell.tau.numpy()
     assert tau.min() >= 1.0 - 1e-5 and tau.max() <= 10.0 + 1e-4 and tau.max() / tau.min() > 3

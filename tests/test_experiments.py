@@ -12,7 +12,7 @@ PNG = b"\x89PNG"
 TINY = {
     "cartpole_ltc_ppo": (["episode_length.png"], {"convergence.csv": ["LTC 5", "MLP 2x64"]}),
     "neuron_count": (["failures.png"], {"failures.csv": ["5", "6"]}),
-    "masked_cartpole": (["episode_length.png"], {"failures.csv": ["LTC 16", "GRU 16", "MLP 2x64"]}),
+    "masked_cartpole": (["episode_length.png"], {"failures.csv": ["LTC 16", "centred LTC 16", "GRU 16", "MLP 2x64"]}),
     "portraits": (
         [
             f"figures/ltc{n}-s0_{kind}.png"

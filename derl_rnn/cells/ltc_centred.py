@@ -10,7 +10,7 @@ another initialisation:
   their resting opening rests at x_i = 0, and inputs push it up or down, as a tanh
   unit's state moves. The plain LTC's neuron rests at f A / (1/tau + f), about A/3,
   and can only move between 0 and A_i: one sign per neuron.
-- A_i = +-``reversal`` (2 by default) with a random sign: every neuron has the same
+- A_i = +-``reversal`` (2.5 by default) with a random sign: every neuron has the same
   gain; U(-1, 1) leaves the neurons with a small |A_i| nearly dead.
 - tau_i log-uniform over ``tau_range`` ([1, 10] env steps by default at dt = 1):
   time constants spread over an order of magnitude, so some neurons hold a signal
@@ -38,7 +38,7 @@ def _softplus_inverse(y: tf.Tensor) -> tf.Tensor:
 class CentredLTCCell(LTCCell):
     """LTC with a resting potential per neuron, initialised so that the state starts centred."""
 
-    def __init__(self, units: int, reversal: float = 2.0, tau_range: tuple = (1.0, 10.0), **kwargs) -> None:
+    def __init__(self, units: int, reversal: float = 2.5, tau_range: tuple = (1.0, 10.0), **kwargs) -> None:
         super().__init__(units, **kwargs)
         if self.activation != "sigmoid":
             raise ValueError("the centred LTC uses the sigmoid synapse")
