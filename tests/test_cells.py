@@ -12,6 +12,7 @@ import pytest
 import tensorflow as tf
 
 from derl_rnn.cells import CELL_KINDS, make_cell
+from tests.helpers import directional_derivatives
 
 ODE_KINDS = ("ltc", "ltc_tanh", "ltc_centred", "ctrnn", "node", "rnnode")
 N_IN, UNITS, BATCH, SEQ = 3, 4, 2, 3
@@ -172,18 +173,7 @@ def test_gradients_match_finite_differences(kind, solver, grad):
     cell = build_cell(kind, solver=solver, grad=grad, **options)
     seq, x0 = data(state_scale=1.0 if grad == "bptt" else 0.1)
     seq = seq[:, :1] if solver == "dopri" else seq
-    _, grads = loss_and_grads(cell, seq, x0)
-    rng = np.random.default_rng(2)
-    dirs = [rng.normal(size=g.shape) for g in grads]
-    analytic = sum(float(np.sum(g.numpy() * d)) for g, d in zip(grads, dirs))
-    eps, originals = 1e-6, [v.numpy() for v in cell.trainable_variables]
-
-    def shifted(sign):
-        for v, w, d in zip(cell.trainable_variables, originals, dirs[2:]):
-            v.assign(w + sign * eps * d)
-        return float(loss_and_grads(cell, seq + sign * eps * dirs[0], x0 + sign * eps * dirs[1])[0])
-
-    numeric = (shifted(1) - shifted(-1)) / (2 * eps)
+    analytic, numeric = directional_derivatives(loss_and_grads, cell, seq, x0)
     tol = 1e-6 if grad == "bptt" and solver != "dopri" else 1e-4
     assert abs(analytic - numeric) <= tol * abs(numeric), (analytic, numeric)
 

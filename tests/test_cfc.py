@@ -103,20 +103,7 @@ def loss_and_grads(cell, seq, x0):
 def test_gradients_match_finite_differences(mode, layers):
     """Directional derivative along a random direction in (inputs, x0, weights), float64."""
     cell = build(mode=mode, backbone_layers=layers, dt=0.7)
-    seq, x0 = data()
-    _, grads = loss_and_grads(cell, seq, x0)
-    assert all(g is not None for g in grads)
-    rng = np.random.default_rng(2)
-    dirs = [rng.normal(size=g.shape) for g in grads]
-    analytic = sum(float(np.sum(g.numpy() * d)) for g, d in zip(grads, dirs))
-    eps, originals = 1e-6, [v.numpy() for v in cell.trainable_variables]
-
-    def shifted(sign):
-        for v, w, d in zip(cell.trainable_variables, originals, dirs[2:]):
-            v.assign(w + sign * eps * d)
-        return float(loss_and_grads(cell, seq + sign * eps * dirs[0], x0 + sign * eps * dirs[1])[0])
-
-    numeric = (shifted(1) - shifted(-1)) / (2 * eps)
+    analytic, numeric = helpers.directional_derivatives(loss_and_grads, cell, *data())
     assert abs(analytic - numeric) <= 1e-7 * abs(numeric), (analytic, numeric)
 
 
