@@ -1,6 +1,8 @@
 """Small configs, runners and checks shared by the tests."""
 
+import keras
 import numpy as np
+import tensorflow as tf
 
 from derl_rnn.cli import parse_config
 from derl_rnn.config import TrainConfig
@@ -35,3 +37,34 @@ def directional_derivatives(loss_and_grads, cell, seq, x0, eps: float = 1e-6) ->
     for v, w in zip(cell.trainable_variables, originals):
         v.assign(w)
     return analytic, numeric
+
+
+def loss_and_grads(cell, seq, x0):
+    """A scalar loss of a 3-step sequence and its gradient wrt inputs, x0 and weights."""
+    seq, x0 = tf.convert_to_tensor(seq), tf.convert_to_tensor(x0)
+    rnn = keras.layers.RNN(cell, return_sequences=True, dtype=cell.dtype_policy)
+    with tf.GradientTape() as tape:
+        tape.watch([seq, x0])
+        out = rnn(seq, initial_state=[x0])
+        probe = tf.reshape(tf.linspace(tf.constant(-1.0, out.dtype), 1.0, tf.size(out[0])), out.shape[1:])
+        loss = tf.reduce_sum(out * probe)
+    # zero, not None, for the state a Neural ODE ignores
+    grads = tape.gradient(
+        loss, [seq, x0] + cell.trainable_variables, unconnected_gradients=tf.UnconnectedGradients.ZERO
+    )
+    return loss, grads
+
+
+def assert_sequences_replay_the_rollout(t: Trainer, steps: int = 40) -> None:
+    """The training pass over the cut, padded sequences gives the log-probs and values the rollout
+    recorded: stored states, resets at episode starts, cutting and padding all agree."""
+    from derl_rnn.algs import policy_terms
+
+    t.runner.reset(seed=0)
+    ro = t.runner.collect(steps)
+    assert ro.terminated.sum() >= 2, "the check needs episodes that end inside the rollout"
+    batch = t.alg.prepare(ro)
+    logp, _, values = policy_terms(t.policy, batch)
+    m = batch.mask > 0
+    np.testing.assert_allclose(logp.numpy()[m], batch.logp[m], rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(values.numpy()[m], batch.value[m], rtol=1e-5, atol=1e-5)

@@ -12,7 +12,7 @@ import pytest
 import tensorflow as tf
 
 from derl_rnn.cells import CELL_KINDS, make_cell
-from tests.helpers import directional_derivatives
+from tests.helpers import directional_derivatives, loss_and_grads
 
 ODE_KINDS = ("ltc", "ltc_tanh", "ltc_centred", "ctrnn", "node", "rnnode")
 N_IN, UNITS, BATCH, SEQ = 3, 4, 2, 3
@@ -129,22 +129,6 @@ def test_rk4_is_fourth_order():
 
 
 # ---- gradients ---------------------------------------------------------------------------
-
-
-def loss_and_grads(cell, seq, x0):
-    """A scalar loss of a 3-step sequence and its gradient wrt inputs, x0 and weights."""
-    seq, x0 = tf.convert_to_tensor(seq), tf.convert_to_tensor(x0)
-    rnn = keras.layers.RNN(cell, return_sequences=True, dtype=cell.dtype_policy)
-    with tf.GradientTape() as tape:
-        tape.watch([seq, x0])
-        out = rnn(seq, initial_state=[x0])
-        probe = tf.reshape(tf.linspace(tf.constant(-1.0, out.dtype), 1.0, tf.size(out[0])), out.shape[1:])
-        loss = tf.reduce_sum(out * probe)
-    # zero, not None, for the state a Neural ODE ignores
-    grads = tape.gradient(
-        loss, [seq, x0] + cell.trainable_variables, unconnected_gradients=tf.UnconnectedGradients.ZERO
-    )
-    return loss, grads
 
 
 def with_options(cell, **changes):

@@ -6,7 +6,6 @@ Small sizes and float64 where accuracy is the point; runs in well under a minute
 import keras
 import numpy as np
 import pytest
-import tensorflow as tf
 
 from derl_rnn.cells import make_cell
 from derl_rnn.cells.cfc import MODES, CfCCell
@@ -88,22 +87,11 @@ def test_dt_is_the_elapsed_time_of_the_gate():
 # ---- gradients ---------------------------------------------------------------------------
 
 
-def loss_and_grads(cell, seq, x0):
-    seq, x0 = tf.convert_to_tensor(seq), tf.convert_to_tensor(x0)
-    rnn = keras.layers.RNN(cell, return_sequences=True, dtype=cell.dtype_policy)
-    with tf.GradientTape() as tape:
-        tape.watch([seq, x0])
-        out = rnn(seq, initial_state=[x0])
-        probe = tf.reshape(tf.linspace(tf.constant(-1.0, out.dtype), 1.0, tf.size(out[0])), out.shape[1:])
-        loss = tf.reduce_sum(out * probe)
-    return loss, tape.gradient(loss, [seq, x0] + cell.trainable_variables)
-
-
 @pytest.mark.parametrize("mode,layers", [("default", 1), ("default", 0), ("no_gate", 2), ("pure", 1)])
 def test_gradients_match_finite_differences(mode, layers):
     """Directional derivative along a random direction in (inputs, x0, weights), float64."""
     cell = build(mode=mode, backbone_layers=layers, dt=0.7)
-    analytic, numeric = helpers.directional_derivatives(loss_and_grads, cell, *data())
+    analytic, numeric = helpers.directional_derivatives(helpers.loss_and_grads, cell, *data())
     assert abs(analytic - numeric) <= 1e-7 * abs(numeric), (analytic, numeric)
 
 
@@ -219,7 +207,6 @@ def test_matches_ncps_with_copied_weights(mode, layers):
 def test_cfc_policy_acts_replays_its_sequences_and_trains():
     """--policy cfc: the training pass over sequences reproduces what was acted, and a PPO update
     (XLA-compiled, L = 4) moves every weight and stays finite."""
-    from derl_rnn.algs import policy_terms
 
     t = helpers.trainer(
         "--env",
@@ -240,14 +227,8 @@ def test_cfc_policy_acts_replays_its_sequences_and_trains():
         "euler",
     )
     assert isinstance(t.policy.actor.cell, CfCCell) and t.policy.state_size == 16
-    t.runner.reset(seed=0)
-    ro = t.runner.collect(40)
-    assert ro.terminated.sum() >= 2
-    batch = t.alg.prepare(ro)
-    logp, _, values = policy_terms(t.policy, batch)
-    m = batch.mask > 0
-    np.testing.assert_allclose(logp.numpy()[m], batch.logp[m], rtol=1e-5, atol=1e-5)
-    np.testing.assert_allclose(values.numpy()[m], batch.value[m], rtol=1e-5, atol=1e-5)
+    helpers.assert_sequences_replay_the_rollout(t)
+    batch = t.alg.prepare(t.runner.collect(40))
     before = [v.numpy() for v in t.policy.trainable_variables]
     metrics = t.alg.update(batch, 0.0, t.rng)
     assert all(np.isfinite(float(v)) for v in metrics.values())

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import tests.toy_envs  # noqa: F401  (registers the toy envs)
-from tests.helpers import trainer
+from tests.helpers import assert_sequences_replay_the_rollout, trainer
 
 
 def test_state_is_zero_exactly_at_episode_starts():
@@ -102,19 +102,10 @@ def test_report_reward_trains_on_1_minus_q_u2_but_logs_the_envs_own_return():
 @pytest.mark.parametrize("policy, seq_len", [("gru", 1), ("gru", 5), ("lstm", 3), ("mlp", 4)])
 def test_training_pass_over_sequences_reproduces_the_rollouts_log_probs_and_values(policy, seq_len):
     """Stored states, resets at episode starts, cutting and padding all agree with what was acted."""
-    from derl_rnn.algs import policy_terms
-
     t = trainer(
         "--env", "CartPole-v1", "--policy", policy, "--units", "8", "--num-envs", "3", "--seq-len", str(seq_len)
     )
-    t.runner.reset(seed=0)
-    ro = t.runner.collect(40)  # several CartPole episodes end inside, one runs past the end
-    assert ro.terminated.sum() >= 2
-    batch = t.alg.prepare(ro)
-    logp, _, values = policy_terms(t.policy, batch)
-    m = batch.mask > 0
-    np.testing.assert_allclose(logp.numpy()[m], batch.logp[m], rtol=1e-5, atol=1e-5)
-    np.testing.assert_allclose(values.numpy()[m], batch.value[m], rtol=1e-5, atol=1e-5)
+    assert_sequences_replay_the_rollout(t)  # several CartPole episodes end inside, one runs past the end
 
 
 def test_dopri_bptt_trains_without_xla_and_everything_else_with_it():
