@@ -261,17 +261,18 @@ def with_preset(name: str, **overrides: Any) -> TrainConfig:
 
 
 def from_dict(values: dict[str, Any], source: str = "config") -> TrainConfig:
-    """A config from ``to_dict``'s form, or from the flat ``config.json`` of earlier versions
-    (ODE options beside the rest, a ``resume`` entry); fields it lacks take their defaults."""
+    """A config from ``to_dict``'s form or from the flat form (ODE options beside the other fields,
+    as presets and flat ``config.json`` files hold them); fields it lacks take their defaults, so a
+    run folder whose config predates a field still resumes."""
     values = dict(values)
     alg = values.pop("alg", "ppo")
     if alg not in CONFIGS:
         raise ValueError(f"{source}: alg {alg!r} is unknown; choose from {', '.join(ALGS)}")
     cls = CONFIGS[alg]
-    values.pop("resume", None)  # earlier versions kept the command-line --resume in the config
+    values.pop("resume", None)  # a command-line flag, not a setting of the run: flat files may hold it
     ode = values.pop("ode", {})
     ode = dataclasses.asdict(ode) if isinstance(ode, OdeOptions) else dict(ode)
-    for f in dataclasses.fields(OdeOptions):  # flat, as earlier versions and presets write them
+    for f in dataclasses.fields(OdeOptions):  # the flat form names dt by its flag, cell_dt, or as dt
         for name in (f.name, "cell_dt") if f.name == "dt" else (f.name,):
             if name in values:
                 ode[f.name] = values.pop(name)

@@ -41,7 +41,8 @@ def test_the_python_config_equals_the_command_lines():
     assert from_dict(cfg.to_dict()) == cfg  # config.json's
 
 
-def test_a_flat_config_json_of_an_earlier_version_still_loads():
+def test_a_flat_config_json_still_loads():
+    """The flat form: ODE options beside the other fields, a --resume entry, fields missing."""
     old = {
         "alg": "ppo",
         "policy": "ltc",
@@ -50,7 +51,7 @@ def test_a_flat_config_json_of_an_earlier_version_still_loads():
         "cell_dt": 0.5,
         "resume": "",
         "lr": 2e-4,
-    }  # earlier versions: ODE options beside the rest, and no newer fields
+    }
     cfg = from_dict(old)
     assert (cfg.units, cfg.ode.solver, cfg.ode.dt, cfg.ode.unfolds, cfg.epochs) == (5, "euler", 0.5, 6, 10)
     with pytest.raises(ValueError, match="unknown setting 'bogus'"):

@@ -8,6 +8,7 @@ it trains on (``targets``), how its compiled update is built (``compile``) and c
 
 from __future__ import annotations
 
+import abc
 from collections.abc import Callable
 from typing import Any
 
@@ -55,7 +56,7 @@ def check_finite(metrics: dict[str, float], where: str) -> None:
         )
 
 
-class Algorithm:
+class Algorithm(abc.ABC):
     """The shared half of an algorithm; see the module docstring for what a subclass adds."""
 
     name: str
@@ -68,16 +69,17 @@ class Algorithm:
         self.optimizer.build(policy.trainable_variables)
         self._train: Callable | None = None
 
+    @abc.abstractmethod
     def make_optimizer(self) -> keras.optimizers.Optimizer:
-        raise NotImplementedError
+        """The optimizer, built by ``__init__`` over the policy's variables."""
 
+    @abc.abstractmethod
     def targets(self, rollout: Rollout) -> dict[str, np.ndarray]:
         """(T, N) per-step training targets (returns, advantages, ...) of a rollout."""
-        raise NotImplementedError
 
+    @abc.abstractmethod
     def compile(self, arrays: dict[str, np.ndarray]) -> Callable:
         """The update as one tf.function over the batch's arrays (and what ``call`` adds)."""
-        raise NotImplementedError
 
     def call(self, train: Callable, batch: SequenceBatch, progress: float, rng: np.random.Generator) -> tf.Tensor:
         """Run the compiled update on ``batch`` -> its metrics, in ``self.metrics`` order."""

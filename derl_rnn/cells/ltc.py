@@ -11,8 +11,8 @@ sigma is Hasani et al.'s sigmoid by default (kind "ltc"): f_i in (0, 1), so the
 decay rate stays positive and x_i is pulled towards f A / (1/tau + f), between 0
 and A_i, for any weights. The report's tanh (kind "ltc_tanh") lets the rate turn
 negative where f_i < -1/tau_i (possible once tau_i > 1), and there x_i grows
-exponentially: neurons ran away to |x| of 5-10 and the policy did not learn. So
-kind "ltc_tanh" adds a unit leak, as the RNN-ODE's:
+exponentially, which a policy cannot recover from. So kind "ltc_tanh" adds a unit
+leak, as the RNN-ODE's:
 
     dx_i/dt = -x_i / tau_i - gamma x_i + tanh(...) (A_i - x_i),  gamma = 1,
 

@@ -7,15 +7,13 @@ and b (zeros) are the ``OdeCell`` synapse weights.
   step starts again from a learned projection of the input, x(0) = W_proj I + b_proj,
   ignoring the incoming state. W_proj and b_proj start at zero, so the initial output is
   the bounded flow alone, |x(dt)| < dt, and the linear path W_proj I grows only as far as
-  training takes it. (From a glorot W_proj the cart-pole took 51-86k steps over three
-  seeds, and one 100k run stalled; from zero, 47-51k.)
+  training takes it (a large linear path at the start destabilised the critic; README).
 - RNN-ODE: x carries over from one env step to the next, and f has a unit leak,
   f = tanh(W_in I + W_rec x + b) - gamma x with gamma = 1 fixed. Then
   |x_i| <= max(|x_i(0)|, 1/gamma) for any weights (dx_i/dt < 0 wherever x_i > 1/gamma), so
   from the zero state of an episode start |x_i| <= 1. Without the leak the state moves by
-  up to dt per env step with nothing pulling it back (|x| ~ 20 after 20 steps) and
-  saturates the tanh. This is the CT-RNN's flow with tau fixed at 1/gamma: the RNN-ODE
-  has no learned time constant.
+  up to dt per env step with nothing pulling it back, and saturates the tanh. This is the
+  CT-RNN's flow with tau fixed at 1/gamma: the RNN-ODE has no learned time constant.
 """
 
 import keras
