@@ -68,9 +68,11 @@ def parse_config(argv: list[str], prog: str = "python -m derl_rnn.run") -> tuple
     """-> (the config, names of the flags given explicitly, the --resume folder or '').
     Bad values: one line, exit status 2."""
     pre = Parser(add_help=False, prog=prog)
-    for name in ("--alg", "--policy", "--preset"):
+    for name in ("--alg", "--policy", "--preset", "--resume"):
         pre.add_argument(name)
     known = pre.parse_known_args(argv)[0]
+    if known.resume:
+        return _parse_resume(argv, prog, known.resume)
     if known.preset and known.preset not in PRESETS:
         pre.error(f"--preset {known.preset!r} is unknown; choose from {', '.join(PRESETS)}")
     preset = PRESETS.get(known.preset or "", {})
@@ -92,7 +94,46 @@ def parse_config(argv: list[str], prog: str = "python -m derl_rnn.run") -> tuple
         cfg = cls(**{k: v for k, v in values.items() if k not in ode_names}, ode=ode)
     except ValueError as e:
         full.error(str(e))
+    for field, is_ode in config_fields(cls):
+        reason = cfg.unused_settings().get(field.name)
+        default = getattr(defaults.ode if is_ode else defaults, field.name)
+        if reason and field.name in given and getattr(cfg.ode if is_ode else cfg, field.name) != default:
+            full.error(f"{flag_name(field)} has no effect here: {reason}")
     return cfg, given, args.resume
+
+
+def _parse_resume(argv: list[str], prog: str, run_dir: str) -> tuple[TrainConfig, set[str], str]:
+    """``--resume RUN_DIR``: the saved config, with a new ``--total-steps`` if given; any other
+    setting given must equal the saved one (a run cannot change what it is halfway)."""
+    from derl_rnn.checkpoint import CONFIG, is_run, is_started, read_config, read_info
+
+    error = Parser(prog=prog).error
+    if not is_started(run_dir):
+        error(f"--resume {run_dir!r} is not a run folder (it has no {CONFIG})")
+    try:
+        saved = read_config(run_dir)
+    except ValueError as e:
+        error(str(e))
+    args = build_parser(saved, prog, suppress=True).parse_args(argv)
+    given = set(vars(args))
+    if "alg" in given and args.alg != saved.alg:
+        error(f"--alg {args.alg} cannot change when resuming; {run_dir!r} is a {saved.alg} run")
+    changed = [
+        field.name
+        for field, is_ode in config_fields(type(saved))
+        if field.name in given - {"total_steps"}
+        and getattr(args, field.name) != getattr(saved.ode if is_ode else saved, field.name)
+    ]
+    if changed:
+        error(f"--{changed[0].replace('_', '-')} cannot change when resuming; only --total-steps can")
+    try:
+        cfg = dataclasses.replace(saved, total_steps=getattr(args, "total_steps", saved.total_steps))
+        step = read_info(run_dir)["step"] if is_run(run_dir) else 0
+    except ValueError as e:
+        error(str(e))
+    if cfg.total_steps < step:
+        error(f"--total-steps {cfg.total_steps} is below the step {step} that {run_dir!r} has reached")
+    return cfg, given, run_dir
 
 
 def build_parser(defaults: TrainConfig, prog: str = "python -m derl_rnn.run", suppress: bool = False) -> Parser:
@@ -118,12 +159,14 @@ def build_parser(defaults: TrainConfig, prog: str = "python -m derl_rnn.run", su
 
 
 def to_argv(cfg: TrainConfig) -> list[str]:
-    """Flags that make ``parse_config`` rebuild ``cfg``: every field that differs from its default."""
+    """Flags that make ``parse_config`` rebuild ``cfg``: every field that differs from its default
+    (but those ``cfg`` never reads, which the command line refuses)."""
     defaults = with_preset(cfg.preset, policy=cfg.policy) if cfg.preset else type(cfg)(policy=cfg.policy)
     argv = ["--alg", cfg.alg, "--policy", cfg.policy] + (["--preset", cfg.preset] if cfg.preset else [])
+    skip = {"policy", "preset", *cfg.unused_settings()}  # the command line refuses settings that do nothing
     for field, is_ode in config_fields(type(cfg)):
         ours, theirs = (cfg.ode, defaults.ode) if is_ode else (cfg, defaults)
         value = getattr(ours, field.name)
-        if field.name not in ("policy", "preset") and value != getattr(theirs, field.name):
+        if field.name not in skip and value != getattr(theirs, field.name):
             argv += [flag_name(field), str(value).lower() if isinstance(value, bool) else str(value)]
     return argv

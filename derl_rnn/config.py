@@ -186,6 +186,14 @@ class TrainConfig:
             if getattr(self, name) is None:
                 object.__setattr__(self, name, value)
         _check(self)
+        if self.run_name in (".", "..") or any(c in self.run_name for c in "/\\"):
+            raise ValueError(f"--run-name must be a plain folder name (no / \\ . ..), got {self.run_name!r}")
+        if self.total_steps % self.num_envs:
+            lower = self.total_steps // self.num_envs * self.num_envs
+            raise ValueError(
+                f"--total-steps {self.total_steps} is not a multiple of --num-envs {self.num_envs} (all envs step "
+                f"together); use {lower or self.num_envs} or {lower + self.num_envs}"
+            )
         if self.critic == "none" and self.needs_critic:
             raise ValueError(f"--critic none is not allowed with --alg {self.alg} (it needs a value function)")
         if not isinstance(self.ode, OdeOptions):
@@ -195,6 +203,23 @@ class TrainConfig:
     def actor_critic(self) -> tuple[str, str]:
         """(actor kind, critic kind) with 'same' resolved."""
         return self.policy, self.policy if self.critic == "same" else self.critic
+
+    def unused_settings(self) -> dict[str, str]:
+        """Fields this run never reads -> why: the ODE options without an ODE cell (cfc reads only
+        ``dt``), dopri's tolerances with a fixed-step solver, the cart-pole-report reward's penalty
+        with another reward. The command line refuses them unless they are left at their defaults."""
+        kinds = set(self.actor_critic)
+        nets = f"--policy {self.policy}" + ("" if self.critic == "same" else f" and --critic {self.critic}")
+        unused = {}
+        if not kinds & set(ODE_CELLS):
+            for f in dataclasses.fields(OdeOptions):
+                if f.name != "dt" or "cfc" not in kinds:
+                    unused[f.name] = f"it applies to the ODE cells ({', '.join(ODE_CELLS)}), not to {nets}"
+        elif self.ode.solver != "dopri":
+            unused.update(dict.fromkeys(("rtol", "atol"), f"it applies to --solver dopri, not {self.ode.solver}"))
+        if self.reward != "cartpole-report":
+            unused["control_penalty"] = f"it applies to --reward cartpole-report, not {self.reward}"
+        return unused
 
     def to_dict(self) -> dict[str, Any]:
         """What ``config.json`` holds: every field, the algorithm's name first."""
@@ -271,13 +296,18 @@ def from_dict(values: dict[str, Any], source: str = "config") -> TrainConfig:
     cls = CONFIGS[alg]
     values.pop("resume", None)  # a command-line flag, not a setting of the run: flat files may hold it
     ode = values.pop("ode", {})
+    if not isinstance(ode, (dict, OdeOptions)):
+        raise ValueError(f"{source}: ode holds a {type(ode).__name__}, not the ODE options")
     ode = dataclasses.asdict(ode) if isinstance(ode, OdeOptions) else dict(ode)
     for f in dataclasses.fields(OdeOptions):  # the flat form names dt by its flag, cell_dt, or as dt
         for name in (f.name, "cell_dt") if f.name == "dt" else (f.name,):
             if name in values:
                 ode[f.name] = values.pop(name)
-    known = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(values) - known)
+    unknown = sorted(set(values) - {f.name for f in dataclasses.fields(cls)})
+    unknown += sorted(set(ode) - {f.name for f in dataclasses.fields(OdeOptions)})
     if unknown:
         raise ValueError(f"{source}: unknown setting {unknown[0]!r} for --alg {alg}")
-    return cls(**values, ode=OdeOptions(**ode))
+    try:
+        return cls(**values, ode=OdeOptions(**ode))
+    except ValueError as e:
+        raise ValueError(f"{source}: {e}") from None

@@ -2,39 +2,72 @@
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import io
 import os
+import shutil
 import sys
 import time
 
 import tensorflow as tf
 
+from derl_rnn.files import naming, replace_atomically
+
 PROGRESS = "progress.csv"
+TENSORBOARD = "tb"
 WALL_CLOCK = ("time", "steps_per_s")
 
 
+def discard_logs(run_dir: str) -> None:
+    """Remove the curve and the TensorBoard events (of a run that starts over)."""
+    shutil.rmtree(os.path.join(run_dir, TENSORBOARD), ignore_errors=True)
+    with contextlib.suppress(FileNotFoundError):
+        os.remove(os.path.join(run_dir, PROGRESS))
+
+
+def read_rows(path: str) -> list[dict[str, str]]:
+    """The rows of a ``progress.csv``, without a last line that a kill cut short."""
+    with open(path, newline="") as f:
+        text = f.read()
+    if text and not text.endswith("\n"):
+        text = text[: text.rfind("\n") + 1]
+    return [r for r in csv.DictReader(io.StringIO(text)) if None not in r.values()]
+
+
 class Logger:
+    """Appends one row per update to ``progress.csv`` and to TensorBoard. A resumed run drops the
+    rows logged after its checkpoint (that work is redone) and rewrites its TensorBoard events from
+    the rows kept, so neither holds a point twice."""
+
     def __init__(self, run_dir: str, total_steps: int, title: str, resume_step: int | None = None):
         self.path = os.path.join(run_dir, PROGRESS)
         self.total, self.title = total_steps, title
-        if resume_step is not None:
-            self._drop_rows_after(resume_step)
-        self.writer = tf.summary.create_file_writer(os.path.join(run_dir, "tb"))
-        self.fields: list[str] | None = None
+        tb = os.path.join(run_dir, TENSORBOARD)
+        kept = self._keep_rows_until(resume_step) if resume_step is not None else []
+        shutil.rmtree(tb, ignore_errors=True)
+        self.writer = tf.summary.create_file_writer(tb)
+        for row in kept:
+            self._summarise(int(row["step"]), {k: float(v) for k, v in row.items() if k != "step"})
+        self.fields: list[str] | None = list(kept[0]) if kept else None
         self.start, self.start_step, self.last_print = time.time(), resume_step or 0, 0.0
         self.tty = sys.stderr.isatty()
 
-    def _drop_rows_after(self, step: int) -> None:
-        """Rows logged after the checkpoint belong to work that is redone: keep the curve continuous."""
+    def _keep_rows_until(self, step: int) -> list[dict[str, str]]:
         if not os.path.exists(self.path):
-            return
-        with open(self.path) as f:
-            rows = list(csv.DictReader(f))
-        with open(self.path, "w", newline="") as f:
+            return []
+        rows = [r for r in read_rows(self.path) if int(r["step"]) <= step]
+        with replace_atomically(self.path) as f:
             if rows:
                 w = csv.DictWriter(f, fieldnames=list(rows[0]))
                 w.writeheader()
-                w.writerows(r for r in rows if int(r["step"]) <= step)
+                w.writerows(rows)
+        return rows
+
+    def _summarise(self, step: int, values: dict[str, float]) -> None:
+        with self.writer.as_default(step=step):
+            for k, v in values.items():
+                tf.summary.scalar(k, v)
 
     def log(self, step: int, row: dict[str, float]) -> None:
         elapsed = time.time() - self.start
@@ -44,14 +77,11 @@ class Logger:
             "time": round(elapsed, 3),
             "steps_per_s": round((step - self.start_step) / max(elapsed, 1e-9), 1),
         }
-        with self.writer.as_default(step=step):
-            for k, v in row.items():
-                if k != "step":
-                    tf.summary.scalar(k, v)
+        self._summarise(step, {k: v for k, v in row.items() if k != "step"})
         new = not os.path.exists(self.path) or os.path.getsize(self.path) == 0
         if self.fields is None:
             self.fields = list(row)
-        with open(self.path, "a", newline="") as f:
+        with naming(self.path), open(self.path, "a", newline="") as f:
             w = csv.DictWriter(f, fieldnames=self.fields, extrasaction="ignore")
             if new:
                 w.writeheader()

@@ -7,7 +7,6 @@ The resolved config is written to ``RUN_DIR/config.json``.
 
 from __future__ import annotations
 
-import dataclasses
 import sys
 
 from derl_rnn.cli import parse_config
@@ -15,40 +14,42 @@ from derl_rnn.cli import parse_config
 PROG = "python -m derl_rnn.run"
 
 
-def resumed_config(run_dir: str, given: set[str], total_steps: int):
-    """The saved config of ``run_dir``, with the new total when ``--total-steps`` was given."""
-    from derl_rnn import checkpoint
+def where_to_go_on(trainer) -> str:
+    """What the user types next, from what the run folder holds now."""
+    from derl_rnn.checkpoint import is_started
 
-    if not checkpoint.is_run(run_dir):
-        raise ValueError(f"--resume {run_dir!r} is not a run folder (it needs config.json and checkpoint.npz)")
-    changed = given - {"resume", "total_steps", "alg"}
-    if changed:
-        raise ValueError(
-            f"--{sorted(changed)[0].replace('_', '-')} cannot change when resuming; only --total-steps can"
-        )
-    saved = checkpoint.read_config(run_dir)
-    return dataclasses.replace(saved, total_steps=total_steps) if "total_steps" in given else saved
+    again = f"{PROG} --resume {trainer.run_dir}"
+    if not is_started(trainer.run_dir):
+        return "nothing was written; run the same command again"
+    if trainer.saved_step is None:
+        return f"it has no checkpoint yet; start it over with: {again}"
+    return f"its checkpoint at step {trainer.saved_step:,} is intact; continue with: {again}"
 
 
 def main(argv: list[str] | None = None) -> int:
-    cfg, given, resume = parse_config(sys.argv[1:] if argv is None else argv, PROG)
+    cfg, _, resume = parse_config(sys.argv[1:] if argv is None else argv, PROG)
     from derl_rnn.trainer import Trainer, new_run_dir
 
     try:
-        if resume:
-            cfg, run_dir = resumed_config(resume, given, cfg.total_steps), resume
-        else:
-            run_dir = new_run_dir(cfg)
-        trainer = Trainer(cfg, run_dir)  # builds envs and policy: bad input fails here, before any file
+        run_dir = resume or new_run_dir(cfg)
+        # builds envs and policy and reads the checkpoint: bad input and corrupt files fail here, before any write
+        trainer = Trainer(cfg, run_dir, resume=bool(resume))
     except ValueError as e:
         print(f"{PROG}: error: {e}", file=sys.stderr)
         return 2
+    if resume and not trainer.resumed:
+        print(f"{run_dir} never reached a checkpoint: starting it over", file=sys.stderr)
     try:
-        trainer.train(resume=bool(resume))
+        trainer.train()
+    except KeyboardInterrupt:
+        print(f"\n{PROG}: interrupted at step {trainer.step:,}; {where_to_go_on(trainer)}", file=sys.stderr)
+        return 130
     except FloatingPointError as e:
-        print(
-            f"{PROG}: error: {e} (policy {cfg.policy}, solver {cfg.ode.solver}, step {trainer.step})", file=sys.stderr
-        )
+        where = f"policy {cfg.policy}, solver {cfg.ode.solver}, step {trainer.step:,}"
+        print(f"{PROG}: error: {e} ({where}); {where_to_go_on(trainer)}", file=sys.stderr)
+        return 1
+    except OSError as e:  # a full disk, a folder that vanished or became unwritable
+        print(f"{PROG}: error: {e}; {where_to_go_on(trainer)}", file=sys.stderr)
         return 1
     return 0
 

@@ -36,14 +36,20 @@ class Runner:
         self.obs = self.obs_norm(obs, update=True)
         self.state = self.policy.initial_state(self.n)
 
-    def collect(self, steps: int, one_episode_each: bool = False) -> Rollout:
+    def collect(self, steps: int, one_episode_each: bool = False, budget: int | None = None) -> Rollout:
         """``steps`` vector steps; with ``one_episode_each`` envs whose first episode ended stop
-        counting (their later steps are ``valid = False``) and the loop ends once all have."""
+        counting (their later steps are ``valid = False``) and the loop ends once all have. With a
+        ``budget``, no more than that many valid steps: the envs past it sit the rest out, so that
+        training ends on its total (all envs step together, so a budget cuts some of them short)."""
         keys = ("obs", "state", "action", "logp", "value", "reward", "terminated", "truncated", "final_value", "valid")
         buf: dict[str, list] = {k: [] for k in keys}
         episodes: list[tuple[float, int]] = []
-        live = np.ones(self.n, bool)
+        live, counted = np.ones(self.n, bool), 0
         for _ in range(steps):
+            if budget is not None:
+                live = live & (np.cumsum(live) <= budget - counted)
+            if not live.any():
+                break
             action, logp, value, next_state = self.act(self.obs, self.state)
             action, next_state = action.numpy(), next_state.numpy()
             env_action = action if self.low is None else np.clip(action, self.low, self.high)
@@ -75,11 +81,17 @@ class Runner:
                 ),
             ):
                 buf[k].append(v)
+            counted += int(live.sum())
             live = live & ~done if one_episode_each else live
             self.obs, self.state = self.obs_norm(obs, update=True), next_state
-            if not live.any():
-                break
         last_value = (
             self.value(self.obs, self.state).numpy() if self.policy.has_critic else np.zeros(self.n, np.float32)
         )
-        return Rollout(**{k: np.stack(v) for k, v in buf.items()}, last_value=last_value, episodes=episodes)
+        arrays = {k: np.stack(v) for k, v in buf.items()}
+        bad = [k for k in ("action", "state", "value") if not np.isfinite(arrays[k]).all()]
+        if bad or not np.isfinite(self.state).all():
+            raise FloatingPointError(
+                f"non-finite {', '.join(bad or ['state'])} while acting (the policy diverged in the rollout, "
+                "before any update on it); no checkpoint was written after it"
+            )
+        return Rollout(**arrays, last_value=last_value, episodes=episodes)

@@ -6,7 +6,9 @@ import collections
 import dataclasses
 import json
 import os
+import signal
 import sys
+import threading
 import time
 
 import keras
@@ -18,7 +20,8 @@ from derl_rnn.algs.ppo import PPO
 from derl_rnn.algs.reinforce import Reinforce
 from derl_rnn.config import TrainConfig
 from derl_rnn.envs import ObsNormalizer, RewardScaler, make_vec_env, parse_mask
-from derl_rnn.logger import Logger
+from derl_rnn.files import remove_temporaries, replace_atomically
+from derl_rnn.logger import Logger, discard_logs
 from derl_rnn.policy import build_policy
 from derl_rnn.runner import Runner
 
@@ -26,7 +29,11 @@ ALGORITHMS = {"ppo": PPO, "reinforce": Reinforce}
 
 
 class Trainer:
-    def __init__(self, cfg: TrainConfig, run_dir: str):
+    """Builds everything a run needs and, with ``resume``, restores the folder's checkpoint; writes
+    nothing until ``train``, so bad input or a corrupt folder fails here with the folder unchanged.
+    A folder without a checkpoint (stopped before its first one) has nothing to resume: it starts over."""
+
+    def __init__(self, cfg: TrainConfig, run_dir: str, resume: bool = False):
         self.cfg, self.run_dir = cfg, run_dir
         keras.utils.set_random_seed(cfg.seed)
         self.envs = make_vec_env(
@@ -45,7 +52,12 @@ class Trainer:
         self.rng = np.random.default_rng(cfg.seed)
         self.runner = Runner(self.envs, self.policy, self.obs_norm, self.reward_scaler, self.generator, jit=cfg.jit)
         self.step = self.update = 0
+        self.saved_step: int | None = None  # the step of the folder's checkpoint; None: it has none
         self.recent = collections.deque(maxlen=20)  # last 20 episodes: (return, length)
+        self.resumed = resume and checkpoint.is_run(run_dir)
+        if self.resumed:
+            self.restore()
+            self.saved_step = self.step
 
     def save(self) -> None:
         info = {
@@ -76,51 +88,75 @@ class Trainer:
         if self.alg.collects_episodes and self.update > 0:
             self.runner.reset()
         left = -(-(cfg.total_steps - self.step) // cfg.num_envs)  # end at the requested count
-        rollout = self.runner.collect(min(cfg.steps_per_env, left), self.alg.collects_episodes)
+        episodes = self.alg.collects_episodes  # then envs play unequal lengths: the budget keeps the total
+        budget = cfg.total_steps - self.step if episodes else None
+        rollout = self.runner.collect(min(cfg.steps_per_env, left), episodes, budget)
         metrics = self.alg.update(self.alg.prepare(rollout), self.step / cfg.total_steps, self.rng)
         self.step += rollout.steps
         self.update += 1
         self.recent.extend(rollout.episodes)
         return metrics, rollout.episodes
 
-    def train(self, resume: bool = False) -> None:
-        """Train to ``cfg.total_steps``, from the run folder's checkpoint with ``resume``."""
+    def train(self) -> None:
+        """Train to ``cfg.total_steps``. Ctrl-C stops after the current update with a checkpoint; a
+        second Ctrl-C stops at once, at the last checkpoint. Either raises KeyboardInterrupt;
+        ``saved_step`` says where the run can go on from."""
         cfg = self.cfg
         os.makedirs(self.run_dir, exist_ok=True)
-        write_config(cfg, self.run_dir)
+        remove_temporaries(self.run_dir)
+        if not self.resumed:
+            discard_logs(self.run_dir)  # what a run stopped before its first checkpoint left
+        if not self.resumed or checkpoint.read_config(self.run_dir) != cfg:
+            write_config(cfg, self.run_dir)
         print(
             f"run folder: {self.run_dir}  (tensorboard --logdir {os.path.dirname(self.run_dir) or '.'})",
             file=sys.stderr,
         )
-        if resume:
-            self.restore()
         title = f"{cfg.alg} {cfg.policy} {cfg.env}"
-        logger = Logger(self.run_dir, cfg.total_steps, title, resume_step=self.step if resume else None)
+        logger = Logger(self.run_dir, cfg.total_steps, title, resume_step=self.step if self.resumed else None)
         # a resumed run starts fresh episodes, seeded by where it stopped
         self.runner.reset(seed=cfg.seed + 1_000_003 * self.update)
         try:
-            while self.step < cfg.total_steps:
-                metrics, ended = self.iterate()
-                ret, length = np.mean(self.recent, axis=0) if self.recent else (np.nan, np.nan)
-                logger.log(
-                    self.step,
-                    {
-                        "update": self.update,
-                        "episode_return": float(ret),
-                        "episode_length": float(length),
-                        "episodes": len(ended),
-                        **metrics,
-                    },
-                )
-                if self.update % cfg.save_every == 0 or self.step >= cfg.total_steps:
-                    self.save()
+            with StopOnInterrupt() as stop:
+                while self.step < cfg.total_steps and not stop.requested:
+                    metrics, ended = self.iterate()
+                    ret, length = np.mean(self.recent, axis=0) if self.recent else (np.nan, np.nan)
+                    row = {"update": self.update, "episode_return": float(ret), "episode_length": float(length)}
+                    logger.log(self.step, {**row, "episodes": len(ended), **metrics})
+                    if self.update % cfg.save_every == 0 or self.step >= cfg.total_steps or stop.requested:
+                        self.save()
+                        self.saved_step = self.step
+            if stop.requested:
+                raise KeyboardInterrupt
         finally:
             logger.close()
             self.envs.close()
 
 
+class StopOnInterrupt:
+    """While active, the first SIGINT only sets ``requested`` (the loop then stops at its next clean
+    point); the second raises KeyboardInterrupt where the program is. Outside the main thread,
+    where Python cannot install handlers, SIGINT keeps its default."""
+
+    def __enter__(self) -> StopOnInterrupt:
+        self.requested, self.previous = False, None
+        if threading.current_thread() is threading.main_thread():
+            self.previous = signal.signal(signal.SIGINT, self._handle)
+        return self
+
+    def _handle(self, signum, frame) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+        print("\nCtrl-C: stopping after this update with a checkpoint (Ctrl-C again: stop now)", file=sys.stderr)
+
+    def __exit__(self, *exc) -> None:
+        if self.previous is not None:
+            signal.signal(signal.SIGINT, self.previous)
+
+
 def write_config(cfg: TrainConfig, run_dir: str) -> None:
-    with open(os.path.join(run_dir, checkpoint.CONFIG), "w") as f:
+    with replace_atomically(os.path.join(run_dir, checkpoint.CONFIG)) as f:
         json.dump(cfg.to_dict(), f, indent=2)
 
 
@@ -131,8 +167,14 @@ def new_run_dir(cfg: TrainConfig) -> str:
         or f"{cfg.env.replace(':', '_')}-{cfg.alg}-{cfg.policy}-s{cfg.seed}-{time.strftime('%Y%m%d-%H%M%S')}"
     )
     run_dir = os.path.join(cfg.logdir, name)
-    if os.path.exists(os.path.join(run_dir, checkpoint.CONFIG)):
+    if checkpoint.is_run(run_dir):
         raise ValueError(f"run folder {run_dir!r} already exists; use --resume {run_dir} or another --run-name")
+    parent = run_dir
+    while not os.path.exists(parent):  # the first folder that exists must be one we can write in
+        parent = os.path.dirname(parent) or "."
+    if not os.path.isdir(parent) or not os.access(parent, os.W_OK):
+        what = "is not a folder" if not os.path.isdir(parent) else "cannot be written"
+        raise ValueError(f"--logdir {cfg.logdir!r}: {parent!r} {what}")
     return run_dir
 
 
@@ -142,5 +184,5 @@ def train(cfg: TrainConfig, resume: str = "") -> str:
     if resume:
         cfg = dataclasses.replace(checkpoint.read_config(resume), total_steps=cfg.total_steps)
     run_dir = resume or new_run_dir(cfg)
-    Trainer(cfg, run_dir).train(resume=bool(resume))
+    Trainer(cfg, run_dir, resume=bool(resume)).train()
     return run_dir

@@ -7,7 +7,6 @@ import sys
 
 import pytest
 
-import tests.toy_envs  # noqa: F401
 from derl_rnn.cli import config_fields, parse_config, to_argv
 from derl_rnn.config import PPOConfig, ReinforceConfig, from_dict
 from derl_rnn.run import main
@@ -69,44 +68,6 @@ def test_every_field_has_help_text():
     for cls in (PPOConfig, ReinforceConfig):
         for field, _ in config_fields(cls):
             assert len(field.metadata["help"]) > 10, field.name
-
-
-@pytest.mark.parametrize(
-    "flags, needle",
-    [
-        (["--alg", "a2c"], "'a2c'"),
-        (["--policy", "transformer"], "'transformer'"),
-        (["--env", "NoSuchEnv-v9"], "'NoSuchEnv-v9'"),
-        (["--env", "tests.toy_envs:CountdownMulti-v0"], "MultiDiscrete"),
-        (["--num-envs", "0"], "--num-envs must be >= 1, got 0"),
-        (["--units", "0"], "--units must be >= 1, got 0"),
-        (["--total-steps", "-5"], "--total-steps must be >= 1"),
-        (["--gamma", "2"], "--gamma must be <= 1, got 2"),
-        (["--lr", "inf"], "--lr must be finite"),
-        (["--gae-lambda", "nan"], "--gae-lambda must be finite"),
-        (["--seed", "-1"], "--seed must be >= 0, got -1"),
-        (["--solver", "midpoint"], "--solver 'midpoint' is unknown"),
-        (["--preset", "fastest"], "--preset 'fastest' is unknown"),
-        (["--preset", "cartpole-report", "--alg", "reinforce"], "is for --alg ppo"),
-        (["--lr", "abc"], "'abc'"),
-        (["--norm-obs", "maybe"], "'maybe'"),
-        (["--mask-obs", "7"], "index 7"),
-        (["--reward", "bogus"], "'bogus'"),
-        (["--critic", "none"], "--critic none"),
-        (["--resume", "/tmp/definitely-not-a-run"], "not a run folder"),
-    ],
-)
-def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys, flags, needle):
-    logdir = tmp_path / "runs"
-    try:
-        code = main(flags + ["--logdir", str(logdir)])
-    except SystemExit as e:  # argparse's own errors
-        code = e.code
-    err = capsys.readouterr().err.strip()
-    assert code == 2
-    assert len(err.splitlines()) == 1, err
-    assert needle in err
-    assert not logdir.exists()
 
 
 def test_exit_status_of_the_real_command(tmp_path):

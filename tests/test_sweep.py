@@ -18,7 +18,7 @@ def fake_run(root, name, saved_total, progress_steps, saved_step=None):
     run_dir = os.path.join(root, name)
     os.makedirs(run_dir)
     with open(os.path.join(run_dir, "config.json"), "w") as f:
-        json.dump({"total_steps": saved_total}, f)
+        json.dump({"alg": "reinforce", "total_steps": saved_total}, f)
     if saved_step is not None:
         np.savez(os.path.join(run_dir, "checkpoint.npz"), info=np.array(json.dumps({"step": saved_step})))
     with open(os.path.join(run_dir, "progress.csv"), "w") as f:

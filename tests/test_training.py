@@ -8,6 +8,7 @@ import sys
 import time
 
 import numpy as np
+import pytest
 
 from derl_rnn import checkpoint
 from derl_rnn.checkpoint import load_policy
@@ -86,8 +87,9 @@ def test_resume_after_sigkill_reaches_the_requested_steps_with_a_continuous_curv
 def test_resume_can_extend_total_steps_but_not_change_other_flags(tmp_path, capsys):
     flags = TINY + ["--total-steps", "128", "--logdir", str(tmp_path), "--run-name", "r"]
     assert main(flags) == 0
-    assert main(["--resume", str(tmp_path / "r"), "--lr", "0.1"]) == 2
-    assert "--lr cannot change when resuming" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as stop:
+        main(["--resume", str(tmp_path / "r"), "--lr", "0.1"])
+    assert stop.value.code == 2 and "--lr cannot change when resuming" in capsys.readouterr().err
     assert main(["--resume", str(tmp_path / "r"), "--total-steps", "256"]) == 0
     assert [int(r["step"]) for r in rows(tmp_path / "r")] == [64, 128, 192, 256]
 
@@ -107,8 +109,6 @@ def test_reinforce_gru_learns_cartpole_on_a_small_budget(tmp_path):
 
 
 def test_non_finite_update_stops_with_a_clear_error():
-    import pytest
-
     from tests.helpers import trainer
 
     t = trainer(*TINY, "--policy", "gru", "--units", "8")

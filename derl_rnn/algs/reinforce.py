@@ -39,8 +39,9 @@ class Reinforce(Algorithm):
 
     def targets(self, rollout: Rollout) -> dict[str, np.ndarray]:
         done = rollout.done
+        rewards = rollout.reward * rollout.valid  # steps after an env's episode (or budget) ended count nothing
         ret = trajectory.discounted_returns(
-            rollout.reward, rollout.successor_values(), rollout.terminated.astype(np.float32), done, self.cfg.gamma
+            rewards, rollout.successor_values(), rollout.terminated.astype(np.float32), done, self.cfg.gamma
         )
         return {"ret": trajectory.standardize_per_episode(ret, trajectory.episode_ids(done), rollout.valid)}
 

@@ -8,7 +8,6 @@ within what the runs reached, e.g. never above a 1000-step episode).
 
 from __future__ import annotations
 
-import csv
 import glob
 import os
 from collections.abc import Mapping, Sequence
@@ -17,20 +16,19 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from derl_rnn.analysis.figures import save_figure
-from derl_rnn.logger import PROGRESS
+from derl_rnn.logger import PROGRESS, TENSORBOARD, read_rows
 
 
 def read_curve(run_dir: str, y: str = "episode_length", x: str = "step") -> tuple[np.ndarray, np.ndarray]:
     """-> (x, y) of one run, points where y is NaN (no episode ended yet) dropped."""
     path = os.path.join(run_dir, PROGRESS)
     if os.path.isfile(path):
-        with open(path) as f:
-            rows = list(csv.DictReader(f))
+        rows = read_rows(path)
         if rows and (x not in rows[0] or y not in rows[0]):
             raise ValueError(f"{path} has no column {x if x not in rows[0] else y!r}; it has {', '.join(rows[0])}")
         xs, ys = (np.array([float(r[k]) for r in rows]) for k in (x, y))
     else:
-        xs, ys = _from_tensorboard(os.path.join(run_dir, "tb"), x, y)
+        xs, ys = _from_tensorboard(os.path.join(run_dir, TENSORBOARD), x, y)
     keep = ~np.isnan(ys)
     return xs[keep], ys[keep]
 

@@ -65,10 +65,17 @@ def launch(specs: list[RunSpec], root: str, workers: int = 2) -> dict[str, int]:
     if len(set(names)) != len(names):
         raise ValueError("run names in a sweep must be unique")
     os.makedirs(root, exist_ok=True)
-    todo = {spec.name: (spec, plan(spec, root)) for spec in specs}
-    status = {name: 0 for name, (_, args) in todo.items() if args is None}
-    for name in status:
-        print(f"{name}: finished, skipped", flush=True)
+    todo, status = {}, {}
+    for spec in specs:
+        try:
+            todo[spec.name] = (spec, plan(spec, root))
+        except ValueError as e:  # a corrupt folder: the user decides what to do with it
+            print(f"{spec.name}: {e}; left as it is", flush=True)
+            status[spec.name] = 2
+            continue
+        if todo[spec.name][1] is None:
+            status[spec.name] = 0
+            print(f"{spec.name}: finished, skipped", flush=True)
     start = time.time()
     with concurrent.futures.ThreadPoolExecutor(max(1, workers)) as pool:
         futures = {

@@ -1,0 +1,333 @@
+"""Fault injection: runs killed at fixed points of their writes, Ctrl-C, a full disk, corrupt run
+folders and the bad-input matrix. After each, what is left on disk must be what the README
+promises: the last checkpoint intact, no partial file, a one-line error naming the culprit, and a
+command that goes on from there."""
+
+import contextlib
+import hashlib
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+import tests.toy_envs  # noqa: F401
+from derl_rnn import checkpoint
+from derl_rnn.evaluate import main as evaluate
+from derl_rnn.files import KILL_POINT, TEMP_SUFFIX
+from derl_rnn.logger import read_rows
+from derl_rnn.run import main
+from derl_rnn.trainer import StopOnInterrupt
+
+TINY = "--env CartPole-v1 --num-envs 2 --steps-per-env 32 --epochs 2 --minibatches 2 --policy gru --units 8".split()
+STEP = 64  # env steps per update at TINY
+
+
+def run(*args: str, kill_at: str = "", timeout: float = 300) -> subprocess.CompletedProcess:
+    """``python -m derl_rnn.run ARGS`` in a subprocess, SIGKILLed at ``kill_at`` (files.KILL_POINT)."""
+    env = {**os.environ, KILL_POINT: kill_at} if kill_at else None
+    cmd = [sys.executable, "-m", "derl_rnn.run", *args]
+    return subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=timeout)
+
+
+def our_lines(stderr: str) -> list[str]:
+    """derl_rnn's own messages (TensorFlow's start-up lines aside)."""
+    return [line for line in stderr.splitlines() if line.startswith("python -m derl_rnn.")]
+
+
+def steps(run_dir) -> list[int]:
+    return [int(r["step"]) for r in read_rows(os.path.join(run_dir, "progress.csv"))]
+
+
+def saved_step(run_dir) -> int:
+    return checkpoint.read_info(str(run_dir))["step"]
+
+
+def snapshot(folder) -> dict[str, str]:
+    """Every file under ``folder`` -> a hash of its bytes."""
+    out = {}
+    for parent, _, files in os.walk(folder):
+        for name in files:
+            path = os.path.join(parent, name)
+            with open(path, "rb") as f:
+                out[os.path.relpath(path, folder)] = hashlib.sha1(f.read()).hexdigest()
+    return out
+
+
+def temporaries(folder) -> list[str]:
+    return [name for name in os.listdir(folder) if name.endswith(TEMP_SUFFIX)]
+
+
+def new_run(folder, total: int = 2 * STEP, *extra: str) -> list[str]:
+    return [*TINY, *extra, "--total-steps", str(total), "--logdir", str(folder.parent), "--run-name", folder.name]
+
+
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory):
+    """A tiny GRU run trained to 2 updates; tests copy it."""
+    folder = tmp_path_factory.mktemp("finished") / "r"
+    assert main(new_run(folder)) == 0
+    return folder
+
+
+@pytest.fixture
+def copy(finished, tmp_path):
+    return shutil.copytree(finished, tmp_path / "r")
+
+
+@pytest.mark.parametrize("how", ["same command", "--resume"])
+def test_a_run_killed_before_its_first_checkpoint_starts_over(tmp_path, how):
+    folder = tmp_path / "r"
+    assert run(*new_run(folder), kill_at="checkpoint.npz").returncode == -signal.SIGKILL
+    assert checkpoint.is_started(str(folder)) and not checkpoint.is_run(str(folder))
+    assert main(new_run(folder) if how == "same command" else ["--resume", str(folder)]) == 0
+    assert steps(folder) == [STEP, 2 * STEP] and saved_step(folder) == 2 * STEP
+    assert temporaries(folder) == []
+
+
+def test_a_kill_while_writing_a_checkpoint_keeps_the_previous_one(tmp_path):
+    folder = tmp_path / "r"
+    assert run(*new_run(folder, 4 * STEP), kill_at="checkpoint.npz:2").returncode == -signal.SIGKILL
+    assert saved_step(folder) == STEP and temporaries(folder) == ["checkpoint.npz.tmp"]
+    assert main(["--resume", str(folder)]) == 0
+    assert steps(folder) == [STEP, 2 * STEP, 3 * STEP, 4 * STEP] and temporaries(folder) == []
+
+
+@pytest.mark.parametrize("file", ["config.json", "progress.csv"])
+def test_a_kill_during_a_resumes_writes_loses_nothing(copy, file):
+    before = snapshot(copy)
+    killed = run("--resume", str(copy), "--total-steps", str(4 * STEP), kill_at=f"{file}:1")
+    assert killed.returncode == -signal.SIGKILL
+    after = snapshot(copy)
+    assert after["checkpoint.npz"] == before["checkpoint.npz"] and after["progress.csv"] == before["progress.csv"]
+    total = checkpoint.read_config(str(copy)).total_steps  # either the old total or the new one, whole
+    assert total == (2 * STEP if file == "config.json" else 4 * STEP)
+    assert main(["--resume", str(copy), "--total-steps", str(4 * STEP)]) == 0
+    assert steps(copy) == [STEP, 2 * STEP, 3 * STEP, 4 * STEP]
+
+
+def test_ctrl_c_stops_with_a_checkpoint_and_exit_130(tmp_path):
+    folder = tmp_path / "r"
+    cmd = [sys.executable, "-m", "derl_rnn.run", *new_run(folder, 2000 * STEP)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 180
+    while time.time() < deadline and not checkpoint.is_run(str(folder)):
+        time.sleep(0.1)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130
+    (line,) = our_lines(err)
+    step = saved_step(folder)
+    assert f"interrupted at step {step:,}; its checkpoint at step {step:,} is intact" in line
+    assert line.endswith(f"--resume {folder}")
+    assert steps(folder)[-1] == step and temporaries(folder) == []
+    assert main(["--resume", str(folder), "--total-steps", str(step + STEP)]) == 0
+    assert steps(folder) == list(range(STEP, step + 2 * STEP, STEP))
+
+
+def test_the_second_ctrl_c_stops_at_once():
+    with StopOnInterrupt() as stop:
+        os.kill(os.getpid(), signal.SIGINT)
+        assert stop.requested
+        with pytest.raises(KeyboardInterrupt):
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(1)  # the handler runs between bytecodes; this gives it a place to
+
+
+@contextlib.contextmanager
+def small_disk(folder, size: str = "1m"):
+    """A tmpfs of ``size`` mounted at ``folder``; skips where mounting is not allowed."""
+    os.makedirs(folder)
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(folder)]).returncode != 0:
+        pytest.skip("cannot mount a tmpfs here (needs root)")
+    try:
+        yield folder
+    finally:
+        subprocess.run(["umount", "-l", str(folder)])
+
+
+def fill(disk, leave: int) -> None:
+    """Leave ``leave`` bytes free on ``disk``."""
+    free = shutil.disk_usage(disk).free
+    with open(os.path.join(disk, "filler"), "wb") as f:
+        f.write(b"\0" * max(free - leave, 0))
+
+
+def test_a_full_disk_is_one_line_and_keeps_the_last_checkpoint(finished, tmp_path):
+    with small_disk(tmp_path / "disk") as disk:
+        folder = shutil.copytree(finished, disk / "r")
+        fill(disk, leave=os.path.getsize(folder / "checkpoint.npz") // 2)  # room for the logs, not a checkpoint
+        out = run("--resume", str(folder), "--total-steps", str(4 * STEP))
+        assert out.returncode == 1
+        (line,) = our_lines(out.stderr)
+        assert f"No space left on device: '{folder}/checkpoint.npz'" in line
+        assert f"its checkpoint at step {2 * STEP} is intact; continue with:" in line
+        assert saved_step(folder) == 2 * STEP and temporaries(folder) == []
+        os.remove(disk / "filler")
+        assert main(["--resume", str(folder)]) == 0 and saved_step(folder) == 4 * STEP
+
+
+def test_a_full_disk_before_anything_is_written(tmp_path):
+    with small_disk(tmp_path / "disk", "64k") as disk:
+        fill(disk, leave=0)
+        out = run(*new_run(disk / "r"))
+        assert out.returncode == 1
+        (line,) = our_lines(out.stderr)
+        assert "No space left on device" in line and "run the same command again" in line
+        assert not os.path.exists(disk / "r" / "config.json") and temporaries(disk / "r") == []
+
+
+def truncate(path) -> None:
+    with open(path, "rb") as f:
+        data = f.read()
+    with open(path, "wb") as f:
+        f.write(data[: len(data) // 2])
+
+
+CORRUPTIONS = {
+    "checkpoint cut in half": ("checkpoint.npz", truncate),
+    "checkpoint empty": ("checkpoint.npz", lambda p: open(p, "wb").close()),
+    "checkpoint of another policy": (
+        "checkpoint.npz",
+        lambda p: np.savez(p, **{"policy/0": np.zeros(3), "info": np.array(json.dumps({"step": 64}))}),
+    ),
+    "config empty": ("config.json", lambda p: open(p, "w").close()),
+    "config not JSON": ("config.json", lambda p: open(p, "w").write("{units: 5")),
+    "config a list": ("config.json", lambda p: open(p, "w").write("[1, 2]")),
+    "config with a bad value": ("config.json", lambda p: open(p, "w").write('{"alg": "ppo", "units": -4}')),
+    "config with an unknown key": ("config.json", lambda p: open(p, "w").write('{"alg": "ppo", "colour": 1}')),
+}
+
+
+@pytest.mark.parametrize("case", CORRUPTIONS)
+@pytest.mark.parametrize("command", ["run --resume", "evaluate"])
+def test_a_corrupt_file_is_named_in_one_line_and_nothing_changes(copy, capsys, case, command):
+    name, corrupt = CORRUPTIONS[case]
+    corrupt(copy / name)
+    before = snapshot(copy)
+    try:
+        code = main(["--resume", str(copy)]) if command == "run --resume" else evaluate([str(copy), "--runs", "1"])
+    except SystemExit as e:
+        code = e.code
+    lines = our_lines(capsys.readouterr().err)
+    assert code == 2 and len(lines) == 1 and str(copy / name) in lines[0], lines
+    assert snapshot(copy) == before
+
+
+def test_an_older_config_json_resumes_with_the_new_fields_defaults(copy):
+    """The flat form of earlier versions, without fields added since."""
+    saved = json.loads((copy / "config.json").read_text())
+    flat = {k: v for k, v in saved.items() if k not in ("ode", "preset", "clip_vloss")} | saved["ode"]
+    (copy / "config.json").write_text(json.dumps(flat))
+    assert main(["--resume", str(copy), "--total-steps", str(3 * STEP)]) == 0
+    assert steps(copy) == [STEP, 2 * STEP, 3 * STEP]
+
+
+def test_non_finite_actions_are_blamed_on_acting():
+    from tests.helpers import trainer
+
+    t = trainer(*TINY)
+    t.runner.reset(seed=0)
+    for v in t.policy.trainable_variables:  # a diverged cell: its state, and so its value, turn NaN
+        v.assign(np.full(v.shape, np.nan, np.float32))
+    with pytest.raises(FloatingPointError, match="non-finite state, value while acting"):
+        t.runner.collect(4)
+
+
+def test_reinforce_ends_exactly_on_its_total(tmp_path):
+    """Envs play episodes of different lengths; the last update cuts some short to end on the total."""
+    flags = "--alg reinforce --env CartPole-v1 --num-envs 3 --units 4 --total-steps 99 --steps-per-env 200"
+    assert main([*flags.split(), "--logdir", str(tmp_path), "--run-name", "r"]) == 0
+    assert saved_step(tmp_path / "r") == 99 == steps(tmp_path / "r")[-1]
+
+
+# The bad-input matrix: exit status 2, one line naming the value, nothing written. {run} is a
+# finished run folder (which must not change), {file} a plain file.
+BAD_RUNS = [
+    (["--alg", "a2c"], "'a2c'"),
+    (["--policy", "transformer"], "'transformer'"),
+    (["--env", "NoSuchEnv-v9"], "'NoSuchEnv-v9'"),
+    (["--env", "tests.toy_envs:CountdownMulti-v0"], "MultiDiscrete"),
+    (["--num-envs", "0"], "--num-envs must be >= 1, got 0"),
+    (["--num-envs", "1.5"], "'1.5'"),
+    (["--units", "0"], "--units must be >= 1, got 0"),
+    (["--total-steps", "-5"], "--total-steps must be >= 1"),
+    (["--total-steps", "1000"], "not a multiple of --num-envs 16"),
+    (["--gamma", "2"], "--gamma must be <= 1, got 2"),
+    (["--gamma", "nan"], "--gamma must be finite"),
+    (["--gae-lambda", "1.5"], "--gae-lambda must be <= 1, got 1.5"),
+    (["--lr", "inf"], "--lr must be finite"),
+    (["--lr", "0"], "--lr must be > 0"),
+    (["--lr", "abc"], "'abc'"),
+    (["--ent-coef", "inf"], "--ent-coef must be finite"),
+    (["--clip", "-0.1"], "--clip must be > 0"),
+    (["--max-grad-norm", "nan"], "--max-grad-norm must be finite"),
+    (["--seed", "-1"], "--seed must be >= 0, got -1"),
+    (["--solver", "midpoint", "--policy", "ltc"], "--solver 'midpoint' is unknown"),
+    (["--policy", "mlp", "--solver", "bogus"], "--solver 'bogus' is unknown"),
+    (["--policy", "ltc", "--solver", "semi_implicit", "--grad", "adjoint"], "semi_implicit"),
+    (["--policy", "mlp", "--solver", "dopri"], "--solver has no effect here"),
+    (["--policy", "gru", "--unfolds", "3"], "--unfolds has no effect here"),
+    (["--policy", "cfc", "--grad", "adjoint"], "--grad has no effect here"),
+    (["--policy", "ltc", "--rtol", "0.1"], "--rtol has no effect here"),
+    (["--control-penalty", "0.5"], "--control-penalty has no effect here"),
+    (["--preset", "fastest"], "--preset 'fastest' is unknown"),
+    (["--preset", "cartpole-report", "--alg", "reinforce"], "is for --alg ppo"),
+    (["--norm-obs", "maybe"], "'maybe'"),
+    (["--mask-obs", "7"], "index 7"),
+    (["--reward", "bogus"], "'bogus'"),
+    (["--critic", "none"], "--critic none"),
+    (["--run-name", "../escape"], "--run-name must be a plain folder name"),
+    (["--run-name", "/tmp/abs"], "--run-name must be a plain folder name"),
+    (["--run-name", "a/b"], "--run-name must be a plain folder name"),
+    (["--logdir", "{file}"], "is not a folder"),
+    (["--logdir", "{file}/sub"], "is not a folder"),
+    (["--resume", "/tmp/definitely-not-a-run"], "not a run folder"),
+    (["--resume", "{run}", "--lr", "0.1"], "--lr cannot change when resuming"),
+    (["--resume", "{run}", "--alg", "reinforce"], "--alg reinforce cannot change when resuming"),
+    (["--resume", "{run}", "--total-steps", "-5"], "--total-steps must be >= 1"),
+    (["--resume", "{run}", "--total-steps", "65"], "not a multiple of --num-envs 2"),
+    (["--resume", "{run}", "--total-steps", "64"], "is below the step 128"),
+]
+
+
+@pytest.mark.parametrize("flags, needle", BAD_RUNS, ids=[" ".join(f) for f, _ in BAD_RUNS])
+def test_bad_input_is_one_line_exit_2_and_writes_nothing(copy, tmp_path, capsys, flags, needle):
+    logdir, plain = tmp_path / "runs", tmp_path / "plain-file"
+    plain.write_text("not a folder")
+    before = snapshot(tmp_path)
+    flags = [f.format(run=copy, file=plain) for f in flags]
+    try:
+        code = main(flags if {"--logdir", "--resume"} & set(flags) else [*flags, "--logdir", str(logdir)])
+    except SystemExit as e:  # argparse's own errors
+        code = e.code
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and needle in err, err
+    assert snapshot(tmp_path) == before and not logdir.exists()
+
+
+BAD_EVALUATIONS = [
+    (["/tmp/definitely-not-a-run"], "not a run folder"),
+    (["{run}", "--runs", "0"], "'0' is not a whole number >= 1"),
+    (["{run}", "--steps", "-3"], "'-3'"),
+    (["{run}", "--seed", "x"], "'x'"),
+    (["{run}", "--bogus"], "--bogus"),
+    ([], "RUN_DIR"),
+]
+
+
+@pytest.mark.parametrize("flags, needle", BAD_EVALUATIONS, ids=[" ".join(f) for f, _ in BAD_EVALUATIONS])
+def test_bad_evaluations_are_one_line_exit_2(copy, capsys, flags, needle):
+    before = snapshot(copy)
+    try:
+        code = evaluate([f.format(run=copy) for f in flags])
+    except SystemExit as e:
+        code = e.code
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and needle in err, err
+    assert snapshot(copy) == before
