@@ -38,6 +38,7 @@ def main(argv: list[str] | None = None) -> int:
         os.environ.setdefault("MUJOCO_GL", "egl")  # headless; read when mujoco is first imported
     prog = "python -m derl_rnn.evaluate"
     from derl_rnn.checkpoint import is_run  # no TensorFlow yet: a bad folder fails fast
+    from derl_rnn.quiet import import_tensorflow
 
     if not is_run(args.run_dir):
         print(
@@ -45,6 +46,7 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 2
+    import_tensorflow()
     from derl_rnn.analysis.agent import Agent
     from derl_rnn.analysis.failures import failure_rate
     from derl_rnn.analysis.render import RenderError, render_episode

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import csv
 import io
@@ -16,7 +17,8 @@ from derl_rnn.files import naming, replace_atomically
 
 PROGRESS = "progress.csv"
 TENSORBOARD = "tb"
-WALL_CLOCK = ("time", "steps_per_s")
+WALL_CLOCK = ("time", "steps_per_s", "rollout_s", "update_s")  # columns that vary between identical runs
+RECENT = 5  # updates the progress line's rate and ETA are measured over (the first, compiling, drops out)
 
 
 def discard_logs(run_dir: str) -> None:
@@ -51,6 +53,7 @@ class Logger:
             self._summarise(int(row["step"]), {k: float(v) for k, v in row.items() if k != "step"})
         self.fields: list[str] | None = list(kept[0]) if kept else None
         self.start, self.start_step, self.last_print = time.time(), resume_step or 0, 0.0
+        self.recent = collections.deque([(0.0, self.start_step)], maxlen=RECENT + 1)  # (elapsed, step)
         self.tty = sys.stderr.isatty()
 
     def _keep_rows_until(self, step: int) -> list[dict[str, str]]:
@@ -77,6 +80,7 @@ class Logger:
             "time": round(elapsed, 3),
             "steps_per_s": round((step - self.start_step) / max(elapsed, 1e-9), 1),
         }
+        self.recent.append((elapsed, step))
         self._summarise(step, {k: v for k, v in row.items() if k != "step"})
         new = not os.path.exists(self.path) or os.path.getsize(self.path) == 0
         if self.fields is None:
@@ -88,16 +92,23 @@ class Logger:
             w.writerow(row)
         self._print(step, row)
 
+    def recent_rate(self) -> float:
+        """Env steps/s over the last ``RECENT`` updates: what the ETA should extrapolate, where the rate
+        since the start still carries the first update's compiling."""
+        (t0, s0), (t1, s1) = self.recent[0], self.recent[-1]
+        return (s1 - s0) / max(t1 - t0, 1e-9)
+
     def _print(self, step: int, row: dict) -> None:
         now = time.time()
         if not self.tty and now - self.last_print < 10 and step < self.total:
             return
         self.last_print = now
-        rate = row["steps_per_s"]
+        rate = self.recent_rate()
         eta = max(self.total - step, 0) / rate if rate > 0 else float("nan")
+        split = f"rollout {row['rollout_s']:.1f} s + update {row['update_s']:.1f} s | " if "update_s" in row else ""
         line = (
             f"[{self.title}] {step:,}/{self.total:,} steps ({100 * step / self.total:.0f}%) | "
-            f"return {row['episode_return']:.1f} | length {row['episode_length']:.0f} | "
+            f"return {row['episode_return']:.1f} | length {row['episode_length']:.0f} | {split}"
             f"{rate:,.0f} steps/s | ETA {time.strftime('%H:%M:%S', time.gmtime(eta)) if eta == eta else '?'}"
         )
         print(("\r" + line) if self.tty else line, end="" if self.tty else "\n", file=sys.stderr, flush=True)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import sys
 
 from derl_rnn.cli import parse_config
+from derl_rnn.quiet import import_tensorflow
 
 PROG = "python -m derl_rnn.run"
 
@@ -28,6 +29,7 @@ def where_to_go_on(trainer) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     cfg, _, resume = parse_config(sys.argv[1:] if argv is None else argv, PROG)
+    import_tensorflow()
     from derl_rnn.trainer import Trainer, new_run_dir
 
     try:

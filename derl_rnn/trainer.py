@@ -90,8 +90,11 @@ class Trainer:
         left = -(-(cfg.total_steps - self.step) // cfg.num_envs)  # end at the requested count
         episodes = self.alg.collects_episodes  # then envs play unequal lengths: the budget keeps the total
         budget = cfg.total_steps - self.step if episodes else None
+        start = time.perf_counter()
         rollout = self.runner.collect(min(cfg.steps_per_env, left), episodes, budget)
+        collected = time.perf_counter()
         metrics = self.alg.update(self.alg.prepare(rollout), self.step / cfg.total_steps, self.rng)
+        metrics.update(rollout_s=collected - start, update_s=time.perf_counter() - collected)
         self.step += rollout.steps
         self.update += 1
         self.recent.extend(rollout.episodes)

@@ -140,3 +140,16 @@ def test_a_preset_sets_defaults_that_flags_still_override():
     assert cfg == with_preset("cartpole-report", policy="ltc", units=5)
     assert parse(to_argv(cfg))[0] == cfg  # the launcher passes the preset on
     assert parse(["--preset", "cartpole-report", "--lr", "0.001"])[0].lr == 1e-3
+
+
+def test_a_first_run_reads_clean(tmp_path):
+    """No TensorFlow C++ lines (oneDNN, absl, a CUDA probe on a CPU machine) unless asked for."""
+    flags = "--env CartPole-v1 --num-envs 2 --steps-per-env 16 --total-steps 32 --epochs 1 --minibatches 1"
+    cmd = [sys.executable, "-m", "derl_rnn.run", *flags.split(), "--logdir", str(tmp_path)]
+    env = {k: v for k, v in os.environ.items() if k != "TF_CPP_MIN_LOG_LEVEL"}
+    out = subprocess.run(cmd, capture_output=True, text=True, env=env)
+    assert out.returncode == 0
+    lines = out.stderr.strip().splitlines()
+    assert lines[0].startswith("run folder: ") and all(line.startswith("[ppo mlp CartPole-v1]") for line in lines[1:])
+    loud = subprocess.run(cmd, capture_output=True, text=True, env={**env, "TF_CPP_MIN_LOG_LEVEL": "0"})
+    assert "oneDNN" in loud.stderr or "cpu_feature_guard" in loud.stderr  # what the user asks for, they get

@@ -96,6 +96,10 @@ def test_a_kill_while_writing_a_checkpoint_keeps_the_previous_one(tmp_path):
     assert saved_step(folder) == STEP and temporaries(folder) == ["checkpoint.npz.tmp"]
     assert main(["--resume", str(folder)]) == 0
     assert steps(folder) == [STEP, 2 * STEP, 3 * STEP, 4 * STEP] and temporaries(folder) == []
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    events = EventAccumulator(str(folder / "tb")).Reload()  # the redone update is not a second point
+    assert [e.step for e in events.Tensors("update")] == steps(folder)
 
 
 @pytest.mark.parametrize("file", ["config.json", "progress.csv"])

@@ -1,0 +1,143 @@
+"""Kill-and-resume trials at random moments and full-disk cases; prints how many kept the promises.
+
+A kill trial starts a short CartPole run (PPO with mlp, gru and ltc; REINFORCE with gru) in a
+subprocess, SIGKILLs it after a random delay (so it lands anywhere: before the folder exists,
+during the first XLA compile, mid-update, in a checkpoint write), then does what the README says
+to do next, with a second random kill during the resume in every other trial. It passes when the
+run ends with exit 0 at its total, its checkpoint loads, every update is in progress.csv and in
+TensorBoard exactly once, and no temporary file is left. A disk-full case resumes a finished run
+on a tmpfs (root only) with a few bytes to a few kB free: it must fail with one line naming the
+file (or finish, when the space sufficed), with the earlier checkpoint intact and no partial file.
+
+    python experiments/fault_matrix.py [--trials 20] [--seed 0] [--root runs/fault_matrix]
+"""
+
+import argparse
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from derl_rnn import checkpoint
+from derl_rnn.files import TEMP_SUFFIX
+from derl_rnn.logger import read_rows
+
+TINY = "--env CartPole-v1 --num-envs 2 --steps-per-env 32 --units 8".split()
+PPO = "--epochs 2 --minibatches 2".split()
+KINDS = {
+    "ppo mlp": [*PPO, "--policy", "mlp"],
+    "ppo gru": [*PPO, "--policy", "gru"],
+    "ppo ltc": [*PPO, "--policy", "ltc", "--solver", "euler", "--unfolds", "2"],
+    "reinforce gru": ["--alg", "reinforce", "--policy", "gru", "--steps-per-env", "64"],
+}
+TOTAL = 640
+
+
+def run(args: list[str], kill_after: float | None = None) -> int:
+    """``derl_rnn.run ARGS`` -> exit status (-9 when killed after ``kill_after`` seconds)."""
+    cmd = [sys.executable, "-m", "derl_rnn.run", *args]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        proc.wait(timeout=kill_after)
+    except subprocess.TimeoutExpired:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    return proc.returncode
+
+
+def go_on(folder: str, fresh: list[str], kill_after: float | None = None) -> int:
+    """What the README says to type after a kill: --resume, or the same command if nothing was written."""
+    return run(["--resume", folder] if checkpoint.is_started(folder) else fresh, kill_after)
+
+
+def promises_kept(folder: str) -> list[str]:
+    """-> the promises the finished folder breaks (empty: all kept)."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    broken = []
+    if not checkpoint.is_run(folder) or checkpoint.read_info(folder)["step"] != TOTAL:
+        broken.append("not at its total")
+    steps = [int(r["step"]) for r in read_rows(os.path.join(folder, "progress.csv"))]
+    if not steps or steps[-1] != TOTAL or steps != sorted(set(steps)):
+        broken.append("curve not continuous")
+    tb = [e.step for e in EventAccumulator(os.path.join(folder, "tb")).Reload().Tensors("update")]
+    if tb != steps:
+        broken.append("TensorBoard differs from progress.csv")
+    if any(name.endswith(TEMP_SUFFIX) for name in os.listdir(folder)):
+        broken.append("temporary file left")
+    try:
+        checkpoint.load_policy(folder)
+    except Exception as e:  # noqa: BLE001 - any failure to load is a broken promise, reported
+        broken.append(f"checkpoint does not load ({e})")
+    return broken
+
+
+def kill_trial(root: str, i: int, kind: str, rng: np.random.Generator) -> tuple[str, str]:
+    folder = os.path.join(root, f"kill-{i}")
+    fresh = [*TINY, *KINDS[kind], "--seed", str(i), "--total-steps", str(TOTAL), "--logdir", root]
+    fresh += ["--run-name", f"kill-{i}"]
+    delays = [rng.uniform(0.5, 20.0)] + ([rng.uniform(0.5, 15.0)] if i % 2 else [])
+    run(fresh, delays[0])
+    for delay in delays[1:]:
+        go_on(folder, fresh, delay)
+    code = go_on(folder, fresh)  # a finished run resumes as a no-op
+    broken = [f"exit {code}"] if code != 0 else promises_kept(folder)
+    kills = ", ".join(f"{d:.1f} s" for d in delays)
+    return f"{kind}, killed at {kills}", "kept" if not broken else "; ".join(broken)
+
+
+def disk_full_case(root: str, finished: str, leave: int) -> tuple[str, str]:
+    disk = os.path.join(root, f"disk-{leave}")
+    os.makedirs(disk)
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", disk]).returncode != 0:
+        return f"{leave} bytes free", "skipped (cannot mount a tmpfs)"
+    try:
+        folder = shutil.copytree(finished, os.path.join(disk, "r"))
+        with open(os.path.join(disk, "filler"), "wb") as f:
+            f.write(b"\0" * max(shutil.disk_usage(disk).free - leave, 0))
+        before = checkpoint.read_info(folder)["step"]
+        out = subprocess.run(
+            [sys.executable, "-m", "derl_rnn.run", "--resume", folder, "--total-steps", str(2 * TOTAL)],
+            capture_output=True,
+            text=True,
+        )
+        ours = [line for line in out.stderr.splitlines() if line.startswith("python -m derl_rnn.run")]
+        broken = []
+        if out.returncode not in (0, 1) or (out.returncode == 1 and (len(ours) != 1 or "No space" not in ours[0])):
+            broken.append(f"exit {out.returncode}: {ours or out.stderr[-300:]}")
+        if checkpoint.read_info(folder)["step"] < before or any(n.endswith(TEMP_SUFFIX) for n in os.listdir(folder)):
+            broken.append("checkpoint lost or partial file left")
+        outcome = "finished" if out.returncode == 0 else ours[0].split(": error: ")[-1][:70] if ours else "?"
+        return f"{leave} bytes free", ("kept: " + outcome) if not broken else "; ".join(broken)
+    finally:
+        subprocess.run(["umount", "-l", disk])
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--trials", type=int, default=20)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--root", default="runs/fault_matrix")
+    args = p.parse_args()
+    shutil.rmtree(args.root, ignore_errors=True)
+    os.makedirs(args.root)
+    rng, kinds, rows = np.random.default_rng(args.seed), list(KINDS), []
+    start = time.time()
+    for i in range(args.trials):
+        rows.append(kill_trial(args.root, i, kinds[i % len(kinds)], rng))
+        print(f"[{i + 1}/{args.trials}, {time.time() - start:.0f} s] {rows[-1][0]}: {rows[-1][1]}", flush=True)
+    finished = os.path.join(args.root, "kill-1")
+    for leave in (0, 512, 4096, 12_000, 40_000):
+        rows.append(disk_full_case(args.root, finished, leave))
+        print(f"disk full, {rows[-1][0]}: {rows[-1][1]}", flush=True)
+    kept = sum(r[1].startswith("kept") for r in rows[: args.trials])
+    print(f"\nkill and resume: {kept} of {args.trials} kept every promise")
+    return 0 if kept == args.trials else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
