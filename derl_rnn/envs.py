@@ -89,8 +89,12 @@ class ObsNormalizer:
             return np.asarray(obs, dtype=np.float32)
         if update:
             self.rms.update(obs)
-        out = (obs - self.rms.mean) / np.sqrt(self.rms.var + 1e-8)
-        return np.clip(out, -self.clip, self.clip).astype(np.float32)
+        mean, std = self.moments()
+        return np.clip((obs - mean) / std, -self.clip, self.clip).astype(np.float32)
+
+    def moments(self) -> tuple[np.ndarray, np.ndarray]:
+        """(mean, std) with which an enabled normaliser maps obs to clip((obs - mean) / std, -clip, clip)."""
+        return self.rms.mean, np.sqrt(self.rms.var + 1e-8)
 
     def state(self) -> dict:
         return _rms_state(self.rms)

@@ -111,14 +111,24 @@ class ActorCritic(keras.Model):
             return tfd.Categorical(logits=params)
         return tfd.Independent(tfd.Normal(params, tf.exp(self.log_std)), reinterpreted_batch_ndims=1)
 
+    def mode(self, params: tf.Tensor) -> tf.Tensor:
+        """The deterministic action: the mean, or the most likely of the discrete actions."""
+        return tf.argmax(params, -1, output_type=tf.int32) if self.discrete else params
+
+    def actor_step(self, obs: tf.Tensor, state: tf.Tensor) -> tuple[tf.Tensor, tf.Tensor]:
+        """The actor alone, (B, D), its state (B, actor.state_size) -> (distribution params, next actor state):
+        acting needs no critic."""
+        feat, state = self.actor.step(obs, state)
+        return self.pi_head(feat), state
+
     def step(self, obs: tf.Tensor, state: tf.Tensor) -> tuple[tf.Tensor, tf.Tensor, tf.Tensor]:
         """One env step for a batch: -> (distribution params, value, next state)."""
         sa, sc = tf.split(state, self._split_at, axis=-1)
-        feat, sa = self.actor.step(obs, sa)
+        params, sa = self.actor_step(obs, sa)
         if not self.has_critic:
-            return self.pi_head(feat), tf.zeros(tf.shape(obs)[:1]), sa
+            return params, tf.zeros(tf.shape(obs)[:1]), sa
         vfeat, sc = self.critic.step(obs, sc)
-        return self.pi_head(feat), self.v_head(vfeat)[:, 0], tf.concat([sa, sc], -1)
+        return params, self.v_head(vfeat)[:, 0], tf.concat([sa, sc], -1)
 
     def forward_sequences(self, obs: tf.Tensor, state: tf.Tensor) -> tuple[tf.Tensor, tf.Tensor]:
         """Training pass over sequences (B, L, D) from their stored first states -> (params, values)."""
@@ -140,7 +150,7 @@ class ActorCritic(keras.Model):
             params, value, next_state = self.step(obs, state)
             d = self.dist(params)
             if deterministic:
-                action = tf.argmax(params, -1, output_type=tf.int32) if self.discrete else params
+                action = self.mode(params)
             else:
                 action = d.sample(seed=tf.cast(generator.make_seeds(1)[:, 0], tf.int32))
             return action, d.log_prob(action), value, next_state
