@@ -1,12 +1,14 @@
 """Small configs, runners and checks shared by the tests."""
 
+import os
+
 import keras
 import numpy as np
 import tensorflow as tf
 
 from derl_rnn.cli import parse_config
 from derl_rnn.config import TrainConfig
-from derl_rnn.trainer import Trainer
+from derl_rnn.trainer import Trainer, write_config
 
 
 def config(*flags: str) -> TrainConfig:
@@ -15,6 +17,18 @@ def config(*flags: str) -> TrainConfig:
 
 def trainer(*flags: str, run_dir: str = "/nonexistent") -> Trainer:
     return Trainer(config(*flags), run_dir)
+
+
+def saved_run(run_dir, *flags: str, edit=None) -> str:
+    """A run folder (one env) from a freshly built, untrained policy; ``edit(trainer)`` may set its
+    weights and statistics before the checkpoint is written."""
+    t = trainer("--num-envs", "1", *flags, run_dir=str(run_dir))
+    if edit:
+        edit(t)
+    os.makedirs(run_dir, exist_ok=True)
+    write_config(t.cfg, str(run_dir))
+    t.save()
+    return str(run_dir)
 
 
 def directional_derivatives(loss_and_grads, cell, seq, x0, eps: float = 1e-6) -> tuple[float, float]:

@@ -12,24 +12,14 @@ from derl_rnn.analysis.failures import failure_rate
 from derl_rnn.analysis.render import RenderError, render_episode
 from derl_rnn.evaluate import main as evaluate
 from derl_rnn.logger import Logger
-from derl_rnn.trainer import write_config
-from tests.helpers import trainer
+from tests.helpers import saved_run
 
 PNG = b"\x89PNG"
 
 
-def saved_run(run_dir, *flags, edit=None):
-    """A run folder from a freshly built (untrained) policy; ``edit(policy)`` may set its weights."""
-    t = trainer("--num-envs", "1", "--reward", "cartpole-report", *flags, run_dir=str(run_dir))
-    if edit:
-        edit(t.policy)
-    write_config(t.cfg, str(run_dir))
-    t.save()
-    return str(run_dir)
-
-
-def push_right(policy):
+def push_right(t):
     """Action mean 10 whatever the input (clipped to the env's 3), and almost no noise."""
+    policy = t.policy
     policy.pi_head.kernel.assign(np.zeros(policy.pi_head.kernel.shape))
     policy.pi_head.bias.assign([10.0])
     policy.log_std.assign([-30.0])
@@ -37,7 +27,8 @@ def push_right(policy):
 
 @pytest.fixture(scope="module")
 def pusher(tmp_path_factory):
-    return saved_run(tmp_path_factory.mktemp("pusher"), "--policy", "mlp", "--norm-obs", "false", edit=push_right)
+    flags = ("--policy", "mlp", "--norm-obs", "false", "--reward", "cartpole-report")
+    return saved_run(tmp_path_factory.mktemp("pusher"), *flags, edit=push_right)
 
 
 @pytest.fixture(scope="module")
