@@ -23,5 +23,7 @@ setup(
         "dev": ["ruff==0.17.7"],
         # reference implementations the tests compare against when present (ncps: the CfC cell)
         "compare": ["ncps>=1.0"],
+        # python -m derl_rnn.export --onnx, and the test that runs its model.onnx (1.17: numpy 2, protobuf >= 3.20)
+        "onnx": ["tf2onnx>=1.17", "onnxruntime>=1.17"],
     },
 )

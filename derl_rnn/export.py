@@ -1,0 +1,165 @@
+"""``python -m derl_rnn.export RUN_DIR OUT_DIR [--onnx]``: a trained actor as a TensorFlow SavedModel.
+
+A controller, a robot or another language should be able to run a trained policy with
+TensorFlow alone (or ONNX Runtime, or LiteRT), without this package, its config or the
+checkpoint's statistics. The SavedModel holds the actor and everything the evaluation
+``Agent`` does around it, frozen: observation masking (``--mask-obs``), normalisation with
+the checkpoint's running statistics, one deterministic step (the mean, or the argmax of a
+discrete policy) and clipping to the action space. Its two functions, also its signatures
+(which name the outputs):
+
+    initial_state(batch_size: int32 scalar) -> state: float32 [batch, S], zeros
+    step(obs: float32 [batch, D], state: float32 [batch, S])
+        -> (action: float32 [batch, A], or int32 [batch] for a discrete space, next_state: float32 [batch, S])
+
+``obs`` is the env's raw observation. The state is the actor's inner state alone (S =
+``policy.actor.state_size``): GRU h, LSTM [h | c], an ODE cell's or the CfC's x; an MLP carries
+one zero it never reads, so every policy has the same interface. The critic is dropped:
+training may feed the whole inner state back as an extra observation (``--seq-len 1``), but
+the actor's action and next state depend on the actor's part only. A new episode starts from
+``initial_state``. Each ``step`` is one env step with no loop inside (the fixed-step solvers'
+sub-steps unroll in Python), the form that converts to ONNX and LiteRT; the adaptive dopri
+solver has no such form and is refused. ``--onnx`` (``pip install -e ".[onnx]"``) also writes
+``model.onnx``: the step graph, whose initial state is zeros of the ``state`` input's shape.
+
+Bad input (not a run folder, a non-empty OUT_DIR, dopri): one line on stderr, exit status 2,
+nothing written; the export is written next to OUT_DIR and renamed into place when complete.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import sys
+import tempfile
+from typing import TYPE_CHECKING
+
+from derl_rnn.config import ODE_CELLS, SOLVERS
+
+if TYPE_CHECKING:  # TensorFlow loads only once the input is checked
+    import tensorflow as tf
+
+    from derl_rnn.analysis.agent import Agent
+
+PROG = "python -m derl_rnn.export"
+ONNX_FILE = "model.onnx"
+ONNX_OPSET = 17
+EXPORTABLE_SOLVERS = tuple(s for s in SOLVERS if s != "dopri")
+
+
+def exported_module(agent: Agent) -> tf.Module:
+    """A ``tf.Module`` with ``initial_state(batch_size)`` and ``step(obs, state) -> (action, next_state)``,
+    acting as ``agent.act`` does with ``deterministic=True``, for a batch."""
+    import numpy as np
+    import tensorflow as tf
+
+    policy, obs_norm, space = agent.policy, agent.obs_norm, agent.action_space
+    size = max(policy.actor.state_size, 1)
+    keep = np.ones(policy.obs_dim, np.float32)
+    keep[agent.masked] = 0.0
+    mean, std = (m.astype(np.float32) for m in obs_norm.moments())  # numpy: constants inside the graph
+
+    def step(obs, state):
+        if agent.masked:
+            obs = obs * keep  # the env the run trained on hides these entries
+        if obs_norm.enabled:
+            obs = tf.clip_by_value((obs - mean) / std, -obs_norm.clip, obs_norm.clip)
+        params, next_state = policy.actor_step(obs, state)
+        action = policy.mode(params)
+        if not policy.discrete:
+            action = tf.clip_by_value(action, space.low, space.high)
+        return action, next_state
+
+    module = tf.Module(name="policy")
+    module.weights = [v.value for v in policy.actor.weights + policy.pi_head.weights]  # tracked, so saved
+    module.initial_state = tf.function(
+        lambda batch_size: tf.zeros(tf.stack([batch_size, size])),
+        input_signature=[tf.TensorSpec((), tf.int32, name="batch_size")],
+        autograph=False,
+    )
+    module.step = tf.function(
+        step,
+        input_signature=[
+            tf.TensorSpec((None, policy.obs_dim), tf.float32, name="obs"),
+            tf.TensorSpec((None, size), tf.float32, name="state"),
+        ],
+        autograph=False,
+    )
+    return module
+
+
+def signatures(module: tf.Module) -> dict[str, tf.types.experimental.PolymorphicFunction]:
+    """The module's functions with named outputs: the SavedModel's signatures and the ONNX graph's names."""
+    import tensorflow as tf
+
+    def named(fn, names):
+        out = lambda *args: dict(zip(names, tf.nest.flatten(fn(*args))))
+        return tf.function(out, input_signature=fn.input_signature, autograph=False)
+
+    return {
+        "initial_state": named(module.initial_state, ("state",)),
+        "step": named(module.step, ("action", "next_state")),
+    }
+
+
+def export(run_dir: str, out_dir: str, onnx: bool = False) -> None:
+    """Write the SavedModel (and ``model.onnx``) into ``out_dir``, which must not exist or be empty.
+    Raises ValueError (one line) for bad input, before anything is written."""
+    from derl_rnn.checkpoint import is_run, read_config
+
+    if not is_run(run_dir):
+        raise ValueError(f"{run_dir!r} is not a run folder (it needs config.json and checkpoint.npz)")
+    if os.path.exists(out_dir) and not (os.path.isdir(out_dir) and not os.listdir(out_dir)):
+        raise ValueError(f"OUT_DIR {out_dir!r} exists and is not an empty folder; give a new or empty one")
+    cfg = read_config(run_dir)
+    if cfg.policy in ODE_CELLS and cfg.ode.solver not in EXPORTABLE_SOLVERS:
+        raise ValueError(
+            f"--solver {cfg.ode.solver!r} of {run_dir!r} cannot be exported (its adaptive loop has no fixed graph); "
+            f"a run trained with {', '.join(EXPORTABLE_SOLVERS)} can"
+        )
+    if onnx:
+        try:
+            import tf2onnx
+        except ImportError:
+            raise ValueError('--onnx needs tf2onnx: pip install -e ".[onnx]"') from None
+    import tensorflow as tf
+
+    from derl_rnn.analysis.agent import Agent
+
+    module = exported_module(Agent.load(run_dir))
+    parent, name = os.path.split(os.path.abspath(out_dir))
+    os.makedirs(parent, exist_ok=True)
+    tmp = tempfile.mkdtemp(prefix=f".{name}-", dir=parent)  # renamed into place once complete
+    try:
+        os.chmod(tmp, 0o755)  # an ordinary folder once renamed, not mkdtemp's private one
+        sigs = signatures(module)
+        tf.saved_model.save(module, tmp, signatures=sigs)
+        if onnx:
+            step = sigs["step"]
+            path = os.path.join(tmp, ONNX_FILE)
+            tf2onnx.convert.from_function(step, step.input_signature, opset=ONNX_OPSET, output_path=path)
+        os.replace(tmp, out_dir)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+def main(argv: list[str] | None = None) -> int:
+    from derl_rnn.cli import Parser  # its errors are one line, exit status 2
+
+    p = Parser(prog=PROG, description=__doc__.split("\n")[0])
+    p.add_argument("run_dir", metavar="RUN_DIR", help="a run folder (config.json + checkpoint.npz)")
+    p.add_argument("out_dir", metavar="OUT_DIR", help="where the SavedModel goes: a new or empty folder")
+    p.add_argument("--onnx", action="store_true", help=f"also write {ONNX_FILE} (needs the onnx extra)")
+    args = p.parse_args(sys.argv[1:] if argv is None else argv)
+    try:
+        export(args.run_dir, args.out_dir, args.onnx)
+    except ValueError as e:
+        print(f"{PROG}: error: {e}", file=sys.stderr)
+        return 2
+    print(f"exported {args.run_dir} to {args.out_dir}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
