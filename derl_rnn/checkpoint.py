@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import zipfile
 from typing import TYPE_CHECKING
 
@@ -23,22 +24,64 @@ if TYPE_CHECKING:  # imported inside load_policy: reading a checkpoint's info ne
 
 CHECKPOINT = "checkpoint.npz"
 CONFIG = "config.json"
+HISTORY = "checkpoints"  # with --keep-checkpoints: RUN_DIR/checkpoints/step-N.npz, copies of past checkpoints
+
+
+FORMAT = 2  # 1 (no "format" entry): weights keyed by position; 2: by variable path
+
+
+def named(variables: list, what: str) -> dict[str, object]:
+    """Variables by their Keras path. The policy names every layer (no per-process counters such as
+    lstm_cell_2), so a path names the same weight whatever order the layers are built in."""
+    by_path = {v.path: v for v in variables}
+    if len(by_path) != len(variables):
+        paths = [v.path for v in variables]
+        raise ValueError(f"two {what} variables share the path {next(p for p in paths if paths.count(p) > 1)!r}")
+    return by_path
 
 
 def save(run_dir: str, policy, optimizer, info: dict, arrays: dict[str, dict]) -> None:
     """``info`` is JSON (counters, numpy RNG state); ``arrays`` maps a group name to arrays."""
-    # by position: Keras variable paths carry per-process counters (lstm_cell_2), build order does not
-    data = {f"policy/{i}": v.numpy() for i, v in enumerate(policy.weights)}
-    data.update({f"optimizer/{i}": v.numpy() for i, v in enumerate(optimizer.variables)})
+    data = {f"policy/{k}": v.numpy() for k, v in named(policy.weights, "policy").items()}
+    data.update({f"optimizer/{k}": v.numpy() for k, v in named(optimizer.variables, "optimizer").items()})
     data.update({f"{group}/{k}": np.asarray(v) for group, d in arrays.items() for k, v in d.items()})
     data["info"] = np.array(json.dumps(info))
+    data["format"] = np.array(FORMAT)
     with replace_atomically(os.path.join(run_dir, CHECKPOINT), "wb") as f:
         np.savez(f, **data)
 
 
-def _read(run_dir: str) -> dict[str, np.ndarray]:
+def path_of(run_dir: str, step: int | None = None) -> str:
+    """The latest checkpoint, or the one kept at ``step`` (a ValueError listing those kept, if none)."""
+    if step is None:
+        return os.path.join(run_dir, CHECKPOINT)
+    path = os.path.join(run_dir, HISTORY, f"step-{step}.npz")
+    if not os.path.isfile(path):
+        kept = ", ".join(map(str, kept_steps(run_dir))) or "none (train with --keep-checkpoints)"
+        raise ValueError(f"{run_dir!r} has no checkpoint kept at step {step}; kept: {kept}")
+    return path
+
+
+def kept_steps(run_dir: str) -> list[int]:
+    """The steps of the checkpoints kept in ``RUN_DIR/checkpoints``, in order."""
+    folder = os.path.join(run_dir, HISTORY)
+    names = os.listdir(folder) if os.path.isdir(folder) else []
+    return sorted(int(n[5:-4]) for n in names if n.startswith("step-") and n.endswith(".npz") and n[5:-4].isdigit())
+
+
+def keep(run_dir: str, step: int) -> None:
+    """Copy the latest checkpoint to ``checkpoints/step-STEP.npz``."""
+    os.makedirs(os.path.join(run_dir, HISTORY), exist_ok=True)
+    with (
+        open(path_of(run_dir), "rb") as src,
+        replace_atomically(os.path.join(run_dir, HISTORY, f"step-{step}.npz"), "wb") as dst,
+    ):
+        shutil.copyfileobj(src, dst)
+
+
+def _read(run_dir: str, step: int | None = None) -> dict[str, np.ndarray]:
     """Every array of the checkpoint; a truncated or foreign file is a ValueError naming it."""
-    path = os.path.join(run_dir, CHECKPOINT)
+    path = path_of(run_dir, step)
     try:
         with np.load(path) as f:
             data = {k: f[k] for k in f.files}
@@ -49,22 +92,32 @@ def _read(run_dir: str) -> dict[str, np.ndarray]:
 
 
 def _assign(variables: list, data: dict[str, np.ndarray], prefix: str, path: str) -> None:
-    """Check every array before assigning any, so a mismatched checkpoint changes nothing."""
-    stored = sum(k.startswith(prefix + "/") for k in data)
-    if stored != len(variables):
-        raise ValueError(f"{path} holds {stored} {prefix} arrays, this {prefix} has {len(variables)} variables")
-    for i, v in enumerate(variables):
-        if data[f"{prefix}/{i}"].shape != tuple(v.shape):
+    """Check every array before assigning any, so a mismatched checkpoint changes nothing. Format 1
+    files hold the arrays by position, which only the build order of their time matches."""
+    stored = {k[len(prefix) + 1 :]: v for k, v in data.items() if k.startswith(prefix + "/")}
+    if "format" in data:
+        by_key = named(variables, prefix)
+    else:
+        by_key = {str(i): v for i, v in enumerate(variables)}
+    missing, extra = sorted(set(by_key) - set(stored)), sorted(set(stored) - set(by_key))
+    if missing or extra:
+        which = f"no {prefix} array {missing[0]!r}" if missing else f"a {prefix} array {extra[0]!r} this run lacks"
+        raise ValueError(f"{path} does not fit this {prefix}: it holds {which}")
+    for key, v in by_key.items():
+        if stored[key].shape != tuple(v.shape):
             raise ValueError(
-                f"{path}: {prefix} array {i} has shape {data[f'{prefix}/{i}'].shape}, its variable {tuple(v.shape)}"
+                f"{path}: {prefix} array {key!r} has shape {stored[key].shape}, its variable {tuple(v.shape)}"
             )
-    for i, v in enumerate(variables):
-        v.assign(data[f"{prefix}/{i}"])
+    for key, v in by_key.items():
+        v.assign(stored[key])
 
 
-def load(run_dir: str, policy, optimizer=None) -> tuple[dict, dict[str, dict]]:
-    """Restore weights (and optimizer state) in place; return (info, arrays by group)."""
-    data, path = _read(run_dir), os.path.join(run_dir, CHECKPOINT)
+def load(run_dir: str, policy, optimizer=None, step: int | None = None) -> tuple[dict, dict[str, dict]]:
+    """Restore weights (and optimizer state) in place from the latest checkpoint or the one kept at
+    ``step``; return (info, arrays by group)."""
+    data, path = _read(run_dir, step), path_of(run_dir, step)
+    if int(data.get("format", 1)) > FORMAT:
+        raise ValueError(f"{path} has format {int(data['format'])}; this derl_rnn reads up to {FORMAT}: upgrade it")
     _assign(policy.weights, data, "policy", path)
     if optimizer is not None:
         _assign(optimizer.variables, data, "optimizer", path)
@@ -104,9 +157,9 @@ def read_config(run_dir: str) -> TrainConfig:
     return from_dict(values, source=path)
 
 
-def load_policy(run_dir: str) -> tuple[ActorCritic, ObsNormalizer, TrainConfig]:
-    """A saved policy with its normalisation, for evaluation without the trainer:
-    returns (policy, obs_normalizer, config)."""
+def load_policy(run_dir: str, step: int | None = None) -> tuple[ActorCritic, ObsNormalizer, TrainConfig]:
+    """A saved policy with its normalisation (the latest, or the one kept at ``step``), for evaluation
+    without the trainer: returns (policy, obs_normalizer, config)."""
     from derl_rnn.envs import ObsNormalizer, make_env
     from derl_rnn.policy import build_policy
 
@@ -116,7 +169,7 @@ def load_policy(run_dir: str) -> tuple[ActorCritic, ObsNormalizer, TrainConfig]:
     env = make_env(cfg.env)
     policy = build_policy(cfg, env.observation_space, env.action_space)
     env.close()
-    _, groups = load(run_dir, policy)
+    _, groups = load(run_dir, policy, step=step)
     obs_norm = ObsNormalizer((policy.obs_dim,), enabled=cfg.norm_obs)
     obs_norm.load(groups["obs_norm"])
     return policy, obs_norm, cfg

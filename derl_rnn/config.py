@@ -166,6 +166,9 @@ class TrainConfig:
     logdir: str = option("runs", "parent folder of run folders")
     run_name: str = option("", "run folder name under --logdir ('' = env-alg-policy-sSEED-time)")
     save_every: int = option(1, "checkpoint every N updates (and at the end)", low=1)
+    keep_checkpoints: int = option(
+        0, "also keep the first checkpoint past every multiple of N env steps in checkpoints/ (0 = off)", low=0
+    )
     norm_obs: bool = option(True, "running observation normalisation (its statistics are checkpointed)")
     norm_reward: bool = option(False, "divide rewards by the running std of the discounted return")
     mask_obs: str = option("", "observation indices to zero, e.g. 2,3 hides the cart-pole's velocities")

@@ -28,6 +28,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=positive_int, default=STEPS, help="env steps per simulation")
     p.add_argument("--seed", type=int, default=0, help="seed of the first simulation")
     p.add_argument("--sample", action="store_true", help="sample actions instead of the mean / argmax")
+    p.add_argument(
+        "--step", type=positive_int, default=None, help="evaluate the checkpoint kept at this step (--keep-checkpoints)"
+    )
     p.add_argument("--render", metavar="DIR", default="", help="write frames and episode.gif of one run here")
     return p
 
@@ -52,12 +55,13 @@ def main(argv: list[str] | None = None) -> int:
     from derl_rnn.analysis.render import RenderError, render_episode
 
     try:
-        agent = Agent.load(args.run_dir, deterministic=not args.sample, seed=args.seed)
+        agent = Agent.load(args.run_dir, deterministic=not args.sample, seed=args.seed, step=args.step)
     except (ValueError, OSError, KeyError) as e:
         print(f"{prog}: error: {e}", file=sys.stderr)
         return 2
     print(
-        f"{args.run_dir}: {agent.cfg.policy} {agent.cfg.units} units on {agent.cfg.env}, "
+        f"{args.run_dir}{'' if args.step is None else f' at step {args.step:,}'}: "
+        f"{agent.cfg.policy} {agent.cfg.units} units on {agent.cfg.env}, "
         f"{'sampled' if args.sample else 'deterministic'} actions"
     )
     print("\n".join(failure_rate(agent, args.runs, args.steps, args.seed).lines()))

@@ -26,14 +26,14 @@ class Encoder(keras.layers.Layer):
         super().__init__(**kwargs)
         self.kind = kind
         if kind == "mlp":
-            self.hidden = [keras.layers.Dense(units, activation="tanh") for _ in range(2)]
+            self.hidden = [keras.layers.Dense(units, activation="tanh", name=f"{self.name}_dense{i}") for i in range(2)]
             self.sizes: list[int] = []
         else:
-            self.cell = make_cell(kind, units, ode)
+            self.cell = make_cell(kind, units, ode, name=f"{self.name}_cell")
             size = self.cell.state_size
             self.sizes = [size] if isinstance(size, int) else list(size)
             # a loop, not unrolled: the same speed, and XLA compiles a loop much faster than its unrolling
-            self.rnn = keras.layers.RNN(self.cell, return_sequences=True)
+            self.rnn = keras.layers.RNN(self.cell, return_sequences=True, name=f"{self.name}_rnn")
 
     @property
     def state_size(self) -> int:
@@ -77,7 +77,7 @@ class ActorCritic(keras.Model):
         ode: OdeOptions | None = None,
         **kwargs,
     ):
-        super().__init__(**kwargs)
+        super().__init__(**{"name": "policy", **kwargs})  # a fixed name: checkpoints key on variable paths
         if isinstance(action_space, gym.spaces.Discrete):
             self.discrete, out_dim = True, int(action_space.n)
         elif isinstance(action_space, gym.spaces.Box) and len(action_space.shape) == 1:
@@ -86,10 +86,12 @@ class ActorCritic(keras.Model):
             raise ValueError(f"action space {action_space} is not supported; use a Discrete or a 1-d Box action space")
         self.obs_dim = obs_dim
         self.actor = Encoder(actor, units, ode, name="actor")
-        self.pi_head = keras.layers.Dense(out_dim, kernel_initializer=keras.initializers.Orthogonal(0.01))
+        self.pi_head = keras.layers.Dense(
+            out_dim, kernel_initializer=keras.initializers.Orthogonal(0.01), name="pi_head"
+        )
         self.has_critic = critic != "none"
         self.critic = Encoder(critic, units, ode, name="critic") if self.has_critic else None
-        self.v_head = keras.layers.Dense(1) if self.has_critic else None
+        self.v_head = keras.layers.Dense(1, name="v_head") if self.has_critic else None
         if not self.discrete:
             self.log_std = self.add_weight(shape=(out_dim,), initializer="zeros", name="log_std")
         self.state_size = self.actor.state_size + (self.critic.state_size if self.has_critic else 0)

@@ -6,6 +6,7 @@ import collections
 import dataclasses
 import json
 import os
+import shutil
 import signal
 import sys
 import threading
@@ -72,6 +73,9 @@ class Trainer:
             "generator": {"state": self.generator.state.numpy()},
         }
         checkpoint.save(self.run_dir, self.policy, self.alg.optimizer, info, arrays)
+        every = self.cfg.keep_checkpoints
+        if every and self.step // every > (self.saved_step or 0) // every:
+            checkpoint.keep(self.run_dir, self.step)
 
     def restore(self) -> None:
         info, arrays = checkpoint.load(self.run_dir, self.policy, self.alg.optimizer)
@@ -106,9 +110,12 @@ class Trainer:
         ``saved_step`` says where the run can go on from."""
         cfg = self.cfg
         os.makedirs(self.run_dir, exist_ok=True)
-        remove_temporaries(self.run_dir)
-        if not self.resumed:
-            discard_logs(self.run_dir)  # what a run stopped before its first checkpoint left
+        history = os.path.join(self.run_dir, checkpoint.HISTORY)
+        for folder in (self.run_dir, history) if os.path.isdir(history) else (self.run_dir,):
+            remove_temporaries(folder)
+        if not self.resumed:  # what a run stopped before its first checkpoint left
+            discard_logs(self.run_dir)
+            shutil.rmtree(history, ignore_errors=True)
         if not self.resumed or checkpoint.read_config(self.run_dir) != cfg:
             write_config(cfg, self.run_dir)
         print(

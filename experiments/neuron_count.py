@@ -1,12 +1,14 @@
-"""Report fig. 13: failures of trained LTC policies against their neuron count.
+"""Report fig. 13: failures of LTC policies against their neuron count, at matched training budgets.
 
 LTC policies with 5, 6, 7, 8, 16 and 32 neurons, several seeds each, trained with the
-report's PPO settings on the cart-pole (as in cartpole_ltc_ppo.py), then each put
-through the failure protocol: 20 runs of 128 steps with different seeds, every fall
-counted, reset and continued, deterministic actions. The report's finding: fewer
-failures with more neurons, 5 the smallest count that solves it (one 5-neuron policy
-had none). Writes ``ROOT/failures.png`` (one point per trained policy) and
-``ROOT/failures.csv``.
+report's PPO settings on the cart-pole (as in cartpole_ltc_ppo.py), keeping a checkpoint
+past every 50k env steps (``--keep-checkpoints``); the policies at 50k, 100k and 150k steps
+and at the end each go through the failure protocol: 20 runs of 128 steps with different
+seeds, every fall counted, reset and continued, deterministic actions. The report's finding:
+fewer failures with more neurons, 5 the smallest count that solves it (one 5-neuron policy
+had none). Policies measured only at the end of a long run all reach 0 failures, so the
+trend can only show part-way through training, where the report measured. Writes
+``ROOT/failures.png`` (one point per policy and budget) and ``ROOT/failures.csv``.
 
     python experiments/neuron_count.py [--quick | --tiny] [--workers N] [--seeds N]
 """
@@ -17,25 +19,41 @@ import sys
 import numpy as np
 from matplotlib.figure import Figure
 
+from derl_rnn.analysis.agent import Agent
+from derl_rnn.analysis.failures import failure_rate
 from derl_rnn.analysis.figures import save_figure
+from derl_rnn.checkpoint import kept_steps
 from derl_rnn.studies import experiment
 
 
-def plot_failures(points: list[tuple[int, int]], path: str, runs: int, steps: int) -> str:
-    """Scatter of (neuron count, total failures), jittered sideways so equal points stay visible."""
-    counts = sorted({n for n, _ in points})
-    fig = Figure(figsize=(7, 4.5), layout="constrained")
+def plot_failures(points: list[tuple[str, int, int]], path: str, runs: int, steps: int) -> str:
+    """Scatter of (budget, neuron count, total failures): one colour per budget, side by side."""
+    counts, budgets = sorted({n for _, n, _ in points}), list(dict.fromkeys(b for b, _, _ in points))
+    fig = Figure(figsize=(8, 4.5), layout="constrained")
     ax = fig.add_subplot()
-    jitter = np.random.default_rng(0).uniform(-0.15, 0.15, len(points))
-    ax.scatter([counts.index(n) + j for (n, _), j in zip(points, jitter)], [f for _, f in points], s=30, alpha=0.8)
+    jitter = np.random.default_rng(0).uniform(-0.05, 0.05, len(points))
+    width = 0.7 / len(budgets)
+    for k, budget in enumerate(budgets):
+        mine = [(n, f, j) for (b, n, f), j in zip(points, jitter) if b == budget]
+        x = [counts.index(n) + (k - (len(budgets) - 1) / 2) * width + j for n, _, j in mine]
+        ax.scatter(x, [f for _, f, _ in mine], s=25, alpha=0.8, label=budget)
     ax.set_xticks(range(len(counts)), [str(n) for n in counts])
     ax.set(
         xlabel="neurons",
         ylabel=f"failures in {runs} runs x {steps} steps",
-        title="LTC policies on the cart-pole: failures vs neuron count",
+        title="LTC policies on the cart-pole: failures vs neuron count, by training budget",
     )
+    ax.legend(title="trained for")
     ax.grid(alpha=0.3)
     return save_figure(fig, path)
+
+
+def at_budgets(run_dir: str, budgets: tuple[int, ...]) -> list[tuple[int, int]]:
+    """(budget, the step of the first checkpoint kept at or past it) for each budget."""
+    kept = kept_steps(run_dir)
+    if not kept:
+        raise SystemExit(f"{run_dir} kept no checkpoints (trained without --keep-checkpoints): move it away")
+    return [(b, next(s for s in kept if s >= b)) for b in budgets if kept[-1] >= b]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -43,21 +61,30 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     root = experiment.root(args, __file__)
     steps = experiment.pick(args, full=400_000, quick=20_000, tiny=256)
+    budgets = experiment.pick(args, full=(50_000, 100_000, 150_000), quick=(10_000,), tiny=(128,))
     counts = experiment.pick(args, full=(5, 6, 7, 8, 16, 32), quick=(5, 8, 32), tiny=(5, 6))
     seeds = range(experiment.pick(args, args.seeds, 1, 1))
     runs, eval_steps = experiment.pick(args, (20, 128), (20, 128), (2, 128))
-    specs = {n: [experiment.cartpole_run(args, f"ltc{n}-s{s}", "ltc", n, steps, s) for s in seeds] for n in counts}
+    specs = {
+        n: [
+            experiment.cartpole_run(args, f"ltc{n}-s{s}", "ltc", n, steps, s, keep_checkpoints=budgets[0])
+            for s in seeds
+        ]
+        for n in counts
+    }
     groups = experiment.train_groups(args, root, specs)
-    rows = [
-        (n, os.path.basename(d), r.total, round(r.mean_return, 1))
-        for n, dirs in groups.items()
-        for d, r in zip(dirs, experiment.evaluate_runs(dirs, runs, eval_steps))
-    ]
+    rows = []
+    for n, dirs in groups.items():
+        for d in dirs:
+            for budget, step in [*at_budgets(d, budgets), (steps, None)]:
+                report = failure_rate(Agent.load(d, step=step), runs, eval_steps)
+                rows.append((f"{budget:,}", n, os.path.basename(d), step or steps, report.total))
     experiment.write_table(
-        os.path.join(root, "failures.csv"), ("neurons", "run", "failures", "mean return per run"), sorted(rows)
+        os.path.join(root, "failures.csv"), ("budget", "neurons", "run", "checkpoint step", "failures"), rows
     )
     if rows:
-        print(plot_failures([(n, f) for n, _, f, _ in rows], os.path.join(root, "failures.png"), runs, eval_steps))
+        points = [(b, n, f) for b, n, _, _, f in rows]
+        print(plot_failures(points, os.path.join(root, "failures.png"), runs, eval_steps))
     return 0 if rows else 1
 
 

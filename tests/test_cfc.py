@@ -223,8 +223,6 @@ def test_cfc_policy_acts_replays_its_sequences_and_trains():
         "1",
         "--minibatches",
         "2",
-        "--solver",
-        "euler",
     )
     assert isinstance(t.policy.actor.cell, CfCCell) and t.policy.state_size == 16
     helpers.assert_sequences_replay_the_rollout(t)

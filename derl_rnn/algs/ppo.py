@@ -93,7 +93,7 @@ class PPO(Algorithm):
     cfg: PPOConfig
 
     def make_optimizer(self) -> keras.optimizers.Optimizer:
-        return keras.optimizers.Adam(self.cfg.lr, epsilon=self.cfg.adam_eps)
+        return keras.optimizers.Adam(self.cfg.lr, epsilon=self.cfg.adam_eps, name="adam")  # named: checkpoint keys
 
     def targets(self, rollout: Rollout) -> dict[str, np.ndarray]:
         adv, ret = trajectory.gae(

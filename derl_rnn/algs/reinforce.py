@@ -34,7 +34,8 @@ class Reinforce(Algorithm):
     def make_optimizer(self) -> keras.optimizers.Optimizer:
         c = self.cfg
         return keras.optimizers.RMSprop(
-            keras.optimizers.schedules.ExponentialDecay(c.lr, c.lr_decay_every, c.lr_decay, staircase=True)
+            keras.optimizers.schedules.ExponentialDecay(c.lr, c.lr_decay_every, c.lr_decay, staircase=True),
+            name="rmsprop",  # named: checkpoint keys
         )
 
     def targets(self, rollout: Rollout) -> dict[str, np.ndarray]:

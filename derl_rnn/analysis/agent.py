@@ -34,9 +34,10 @@ class Agent:
         self.state = policy.initial_state(1)
 
     @classmethod
-    def load(cls, run_dir: str, deterministic: bool = True, seed: int = 0) -> Agent:
-        """Raises ValueError (one line) when ``run_dir`` is not a run folder."""
-        return cls(*load_policy(run_dir), deterministic=deterministic, seed=seed)
+    def load(cls, run_dir: str, deterministic: bool = True, seed: int = 0, step: int | None = None) -> Agent:
+        """The latest policy of ``run_dir``, or the one kept at ``step`` (``--keep-checkpoints``).
+        Raises ValueError (one line) when ``run_dir`` is not a run folder or has no such checkpoint."""
+        return cls(*load_policy(run_dir, step), deterministic=deterministic, seed=seed)
 
     @property
     def actor_size(self) -> int:

@@ -54,16 +54,19 @@ __all__ = [
 ]
 
 
-def make_cell(kind: str, units: int, ode: OdeOptions | None = None, **overrides: Any) -> keras.layers.Layer:
+def make_cell(
+    kind: str, units: int, ode: OdeOptions | None = None, name: str | None = None, **overrides: Any
+) -> keras.layers.Layer:
     """Build the cell called ``kind`` with ``ode`` (default ``OdeOptions()``) and ``overrides`` of its
-    fields; the options only matter to ODE cells (cfc takes dt), but are checked for every kind."""
+    fields; the options only matter to ODE cells (cfc takes dt), but are checked for every kind.
+    ``name`` (Keras's layer name) makes its variables' paths, which checkpoints key on, stable."""
     options = dataclasses.replace(ode or OdeOptions(), **overrides)
     if kind == "gru":
-        return keras.layers.GRUCell(units)
+        return keras.layers.GRUCell(units, name=name)
     if kind == "lstm":
-        return keras.layers.LSTMCell(units)
+        return keras.layers.LSTMCell(units, name=name)
     if kind == "cfc":
-        return CfCCell(units, dt=options.dt)
+        return CfCCell(units, dt=options.dt, name=name)
     if kind in ODE_CELLS:
-        return ODE_CELLS[kind](units, **dataclasses.asdict(options))
+        return ODE_CELLS[kind](units, name=name, **dataclasses.asdict(options))
     raise ValueError(f"unknown cell {kind!r}; choose from {', '.join(CELL_KINDS)}")

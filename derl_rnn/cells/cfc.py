@@ -88,7 +88,7 @@ class CfCCell(keras.layers.Layer):
         self.backbone = []
         for i in range(self.backbone_layers):
             layer = keras.layers.Dense(
-                self.backbone_units, activation=lecun_tanh, name=f"backbone{i}", dtype=self.dtype_policy
+                self.backbone_units, activation=lecun_tanh, name=f"{self.name}_backbone{i}", dtype=self.dtype_policy
             )
             layer.build((None, width))
             self.backbone.append(layer)

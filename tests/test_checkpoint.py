@@ -1,0 +1,109 @@
+"""Checkpoints keyed by variable path: stable across processes and build orders; old files still load."""
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+from derl_rnn import checkpoint
+from derl_rnn.config import CELL_KINDS
+from tests.helpers import trainer
+
+TINY = ["--env", "CartPole-v1", "--num-envs", "2", "--units", "4"]
+
+
+def randomise(variables, seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    for v in variables:
+        v.assign(rng.normal(size=v.shape).astype(np.float32))
+
+
+@pytest.mark.parametrize("kind", ["mlp", *CELL_KINDS])
+def test_variable_paths_are_unique_and_the_same_in_every_build(kind):
+    """No per-process counters: a second policy of the same kind (in the same process, where Keras
+    would number unnamed layers lstm_cell_1, ...) has the same paths."""
+    first, second = (trainer(*TINY, "--policy", kind) for _ in range(2))
+    for t in (first, second):
+        checkpoint.named(t.policy.weights, "policy")  # raises on a duplicate path
+        checkpoint.named(t.alg.optimizer.variables, "optimizer")
+    assert [v.path for v in first.policy.weights] == [v.path for v in second.policy.weights]
+    assert [v.path for v in first.alg.optimizer.variables] == [v.path for v in second.alg.optimizer.variables]
+
+
+def test_a_checkpoint_loads_by_name_whatever_order_the_layers_were_built_in(tmp_path):
+    source = trainer(*TINY, "--policy", "gru", run_dir=str(tmp_path))
+    randomise(source.policy.weights, 0)
+    os.makedirs(tmp_path, exist_ok=True)
+    source.save()
+    target = trainer(*TINY, "--policy", "gru")
+    layers = target.policy._layers  # [actor, pi_head, critic, v_head]: what creating the critic first does
+    layers[0], layers[2] = layers[2], layers[0]
+    assert [v.path for v in target.policy.weights] != [v.path for v in source.policy.weights]
+    # by position, the critic's GRU kernel would land in the actor's, silently: same shapes
+    pairs = zip(source.policy.weights, target.policy.weights)
+    assert any(a.path != b.path and a.shape == b.shape for a, b in pairs)
+    checkpoint.load(str(tmp_path), target.policy)
+    source_by_path = {v.path: v.numpy() for v in source.policy.weights}
+    for v in target.policy.weights:
+        np.testing.assert_array_equal(v.numpy(), source_by_path[v.path])
+
+
+def test_a_checkpoint_of_another_structure_fails_naming_the_array(tmp_path):
+    source = trainer(*TINY, "--policy", "gru", run_dir=str(tmp_path))
+    os.makedirs(tmp_path, exist_ok=True)
+    source.save()
+    with np.load(tmp_path / "checkpoint.npz") as f:
+        data = {k: f[k] for k in f.files}
+    data["policy/actor_cell/kernel_renamed"] = data.pop("policy/actor_cell/kernel")
+    np.savez(tmp_path / "checkpoint.npz", **data)
+    target = trainer(*TINY, "--policy", "gru")
+    before = [v.numpy() for v in target.policy.weights]
+    with pytest.raises(ValueError, match="does not fit this policy: it holds no policy array 'actor_cell/kernel'"):
+        checkpoint.load(str(tmp_path), target.policy)
+    assert all(np.array_equal(a, v.numpy()) for a, v in zip(before, target.policy.weights))  # nothing assigned
+
+
+def test_a_position_keyed_checkpoint_of_format_1_still_loads(tmp_path):
+    source = trainer(*TINY, "--policy", "lstm")
+    randomise(source.policy.weights, 1)
+    old = {f"policy/{i}": v.numpy() for i, v in enumerate(source.policy.weights)}
+    old.update({f"optimizer/{i}": v.numpy() for i, v in enumerate(source.alg.optimizer.variables)})
+    old["obs_norm/count"] = np.array(1.0)
+    np.savez(tmp_path / "checkpoint.npz", **old, info=np.array(json.dumps({"step": 64})))
+    target = trainer(*TINY, "--policy", "lstm")
+    info, groups = checkpoint.load(str(tmp_path), target.policy, target.alg.optimizer)
+    assert info["step"] == 64 and "obs_norm" in groups
+    for a, b in zip(source.policy.weights, target.policy.weights):
+        np.testing.assert_array_equal(a.numpy(), b.numpy())
+
+
+def test_a_checkpoint_from_a_newer_format_is_refused(tmp_path):
+    t = trainer(*TINY, "--policy", "mlp", run_dir=str(tmp_path))
+    os.makedirs(tmp_path, exist_ok=True)
+    t.save()
+    with np.load(tmp_path / "checkpoint.npz") as f:
+        data = {k: f[k] for k in f.files}
+    np.savez(tmp_path / "checkpoint.npz", **{**data, "format": np.array(checkpoint.FORMAT + 1)})
+    with pytest.raises(ValueError, match="upgrade"):
+        checkpoint.load(str(tmp_path), trainer(*TINY, "--policy", "mlp").policy)
+
+
+def test_kept_checkpoints_are_evaluated_by_step(tmp_path, capsys):
+    from derl_rnn.evaluate import main as evaluate
+    from derl_rnn.run import main
+
+    flags = [*TINY, "--policy", "gru", "--steps-per-env", "32", "--epochs", "1", "--minibatches", "1"]
+    flags += ["--total-steps", "256", "--keep-checkpoints", "100", "--logdir", str(tmp_path), "--run-name", "r"]
+    assert main(flags) == 0
+    run_dir = str(tmp_path / "r")
+    assert checkpoint.kept_steps(run_dir) == [128, 256]  # updates of 64 steps: the first ones past 100 and 200
+    early, latest = (checkpoint.load_policy(run_dir, step)[0] for step in (128, None))
+    assert any(not np.array_equal(a.numpy(), b.numpy()) for a, b in zip(early.weights, latest.weights))
+    assert checkpoint.read_info(run_dir)["step"] == 256
+    capsys.readouterr()
+    assert evaluate([run_dir, "--step", "128", "--runs", "1", "--steps", "16"]) == 0
+    assert "at step 128" in capsys.readouterr().out
+    assert evaluate([run_dir, "--step", "64", "--runs", "1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.endswith("has no checkpoint kept at step 64; kept: 128, 256") and len(err.splitlines()) == 1
