@@ -78,12 +78,12 @@ def main(argv: list[str] | None = None) -> int:
         for d in dirs:
             for budget, step in [*at_budgets(d, budgets), (steps, None)]:
                 report = failure_rate(Agent.load(d, step=step), runs, eval_steps)
-                rows.append((f"{budget:,}", n, os.path.basename(d), step or steps, report.total))
+                rows.append((n, f"{budget:,}", os.path.basename(d), step or steps, report.total))
     experiment.write_table(
-        os.path.join(root, "failures.csv"), ("budget", "neurons", "run", "checkpoint step", "failures"), rows
+        os.path.join(root, "failures.csv"), ("neurons", "budget", "run", "checkpoint step", "failures"), rows
     )
     if rows:
-        points = [(b, n, f) for b, n, _, _, f in rows]
+        points = [(b, n, f) for n, b, _, _, f in rows]
         print(plot_failures(points, os.path.join(root, "failures.png"), runs, eval_steps))
     return 0 if rows else 1
 

@@ -11,7 +11,7 @@ PNG = b"\x89PNG"
 # script -> (files under ROOT, {CSV: its first column, one row per run or setting})
 TINY = {
     "cartpole_ltc_ppo": (["episode_length.png"], {"convergence.csv": ["LTC 5", "MLP 2x64"]}),
-    "neuron_count": (["failures.png"], {"failures.csv": ["5", "6"]}),
+    "neuron_count": (["failures.png"], {"failures.csv": ["5", "5", "6", "6"]}),  # at 128 steps and at the end
     "masked_cartpole": (["episode_length.png"], {"failures.csv": ["LTC 16", "centred LTC 16", "GRU 16", "MLP 2x64"]}),
     "portraits": (
         [
