@@ -34,7 +34,7 @@ KINDS = {
     "ppo ltc": [*PPO, "--policy", "ltc", "--solver", "euler", "--unfolds", "2"],
     "reinforce gru": ["--alg", "reinforce", "--policy", "gru", "--steps-per-env", "64"],
 }
-TOTAL = 640
+TOTAL = 1280
 
 
 def run(args: list[str], kill_after: float | None = None) -> int:
@@ -64,7 +64,10 @@ def promises_kept(folder: str) -> list[str]:
     steps = [int(r["step"]) for r in read_rows(os.path.join(folder, "progress.csv"))]
     if not steps or steps[-1] != TOTAL or steps != sorted(set(steps)):
         broken.append("curve not continuous")
-    tb = [e.step for e in EventAccumulator(os.path.join(folder, "tb")).Reload().Tensors("update")]
+    tb = [
+        e.step
+        for e in EventAccumulator(os.path.join(folder, "tb"), size_guidance={"tensors": 0}).Reload().Tensors("update")
+    ]
     if tb != steps:
         broken.append("TensorBoard differs from progress.csv")
     if any(name.endswith(TEMP_SUFFIX) for name in os.listdir(folder)):
@@ -80,14 +83,12 @@ def kill_trial(root: str, i: int, kind: str, rng: np.random.Generator) -> tuple[
     folder = os.path.join(root, f"kill-{i}")
     fresh = [*TINY, *KINDS[kind], "--seed", str(i), "--total-steps", str(TOTAL), "--logdir", root]
     fresh += ["--run-name", f"kill-{i}"]
-    delays = [rng.uniform(0.5, 20.0)] + ([rng.uniform(0.5, 15.0)] if i % 2 else [])
-    run(fresh, delays[0])
-    for delay in delays[1:]:
-        go_on(folder, fresh, delay)
+    delays = [rng.uniform(0.5, 15.0)] + ([rng.uniform(0.5, 12.0)] if i % 2 else [])
+    codes = [run(fresh, delays[0])] + [go_on(folder, fresh, delay) for delay in delays[1:]]
     code = go_on(folder, fresh)  # a finished run resumes as a no-op
     broken = [f"exit {code}"] if code != 0 else promises_kept(folder)
-    kills = ", ".join(f"{d:.1f} s" for d in delays)
-    return f"{kind}, killed at {kills}", "kept" if not broken else "; ".join(broken)
+    landed = [f"{d:.1f} s" + ("" if c == -signal.SIGKILL else " (ended before it)") for d, c in zip(delays, codes)]
+    return f"{kind}, killed at {', '.join(landed)}", "kept" if not broken else "; ".join(broken)
 
 
 def disk_full_case(root: str, finished: str, leave: int) -> tuple[str, str]:
@@ -135,7 +136,8 @@ def main() -> int:
         rows.append(disk_full_case(args.root, finished, leave))
         print(f"disk full, {rows[-1][0]}: {rows[-1][1]}", flush=True)
     kept = sum(r[1].startswith("kept") for r in rows[: args.trials])
-    print(f"\nkill and resume: {kept} of {args.trials} kept every promise")
+    landed = sum("ended before" not in r[0] for r in rows[: args.trials])
+    print(f"\nkill and resume: {kept} of {args.trials} kept every promise ({landed} with every kill mid-run)")
     return 0 if kept == args.trials else 1
 
 

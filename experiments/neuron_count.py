@@ -10,7 +10,7 @@ had none). Policies measured only at the end of a long run all reach 0 failures,
 trend can only show part-way through training, where the report measured. Writes
 ``ROOT/failures.png`` (one point per policy and budget) and ``ROOT/failures.csv``.
 
-    python experiments/neuron_count.py [--quick | --tiny] [--workers N] [--seeds N]
+    python experiments/neuron_count.py [--quick | --tiny] [--workers N] [--seeds N] [--total-steps N]
 """
 
 import os
@@ -23,6 +23,7 @@ from derl_rnn.analysis.agent import Agent
 from derl_rnn.analysis.failures import failure_rate
 from derl_rnn.analysis.figures import save_figure
 from derl_rnn.checkpoint import kept_steps
+from derl_rnn.cli import positive_int
 from derl_rnn.studies import experiment
 
 
@@ -58,9 +59,12 @@ def at_budgets(run_dir: str, budgets: tuple[int, ...]) -> list[tuple[int, int]]:
 
 def main(argv: list[str] | None = None) -> int:
     p = experiment.parser(__doc__)
+    p.add_argument(
+        "--total-steps", type=positive_int, default=None, help="train each policy this far (default: 400k; quick 20k)"
+    )
     args = p.parse_args(argv)
     root = experiment.root(args, __file__)
-    steps = experiment.pick(args, full=400_000, quick=20_000, tiny=256)
+    steps = args.total_steps or experiment.pick(args, full=400_000, quick=20_000, tiny=256)
     budgets = experiment.pick(args, full=(50_000, 100_000, 150_000), quick=(10_000,), tiny=(128,))
     counts = experiment.pick(args, full=(5, 6, 7, 8, 16, 32), quick=(5, 8, 32), tiny=(5, 6))
     seeds = range(experiment.pick(args, args.seeds, 1, 1))
@@ -76,7 +80,8 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     for n, dirs in groups.items():
         for d in dirs:
-            for budget, step in [*at_budgets(d, budgets), (steps, None)]:
+            final = [] if steps in budgets else [(steps, None)]
+            for budget, step in [*at_budgets(d, budgets), *final]:
                 report = failure_rate(Agent.load(d, step=step), runs, eval_steps)
                 rows.append((n, f"{budget:,}", os.path.basename(d), step or steps, report.total))
     experiment.write_table(

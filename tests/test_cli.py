@@ -151,5 +151,10 @@ def test_a_first_run_reads_clean(tmp_path):
     assert out.returncode == 0
     lines = out.stderr.strip().splitlines()
     assert lines[0].startswith("run folder: ") and all(line.startswith("[ppo mlp CartPole-v1]") for line in lines[1:])
-    loud = subprocess.run(cmd, capture_output=True, text=True, env={**env, "TF_CPP_MIN_LOG_LEVEL": "0"})
-    assert "oneDNN" in loud.stderr or "cpu_feature_guard" in loud.stderr  # what the user asks for, they get
+
+
+def test_tensorflow_speaks_when_asked_to():
+    code = "from derl_rnn.quiet import import_tensorflow; import_tensorflow(); import tensorflow"
+    env = {**os.environ, "TF_CPP_MIN_LOG_LEVEL": "0"}
+    loud = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    assert loud.returncode == 0 and loud.stderr.strip()  # TensorFlow's own start-up lines

@@ -80,14 +80,15 @@ def copy(finished, tmp_path):
     return shutil.copytree(finished, tmp_path / "r")
 
 
-@pytest.mark.parametrize("how", ["same command", "--resume"])
-def test_a_run_killed_before_its_first_checkpoint_starts_over(tmp_path, how):
-    folder = tmp_path / "r"
+def test_a_run_killed_before_its_first_checkpoint_starts_over(tmp_path):
+    folder, again = tmp_path / "r", tmp_path / "again"
     assert run(*new_run(folder), kill_at="checkpoint.npz").returncode == -signal.SIGKILL
     assert checkpoint.is_started(str(folder)) and not checkpoint.is_run(str(folder))
-    assert main(new_run(folder) if how == "same command" else ["--resume", str(folder)]) == 0
-    assert steps(folder) == [STEP, 2 * STEP] and saved_step(folder) == 2 * STEP
-    assert temporaries(folder) == []
+    shutil.copytree(folder, again)  # the same leftovers, to go on from with the same command
+    assert main(["--resume", str(folder)]) == 0
+    assert main(new_run(again)) == 0
+    for f in (folder, again):
+        assert steps(f) == [STEP, 2 * STEP] and saved_step(f) == 2 * STEP and temporaries(f) == []
 
 
 def test_a_kill_while_writing_a_checkpoint_keeps_the_previous_one(tmp_path):
@@ -98,7 +99,7 @@ def test_a_kill_while_writing_a_checkpoint_keeps_the_previous_one(tmp_path):
     assert steps(folder) == [STEP, 2 * STEP, 3 * STEP, 4 * STEP] and temporaries(folder) == []
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-    events = EventAccumulator(str(folder / "tb")).Reload()  # the redone update is not a second point
+    events = EventAccumulator(str(folder / "tb"), {"tensors": 0}).Reload()  # the redone update is not a second point
     assert [e.step for e in events.Tensors("update")] == steps(folder)
 
 
