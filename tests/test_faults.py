@@ -145,10 +145,11 @@ def test_the_second_ctrl_c_stops_at_once():
 
 
 @contextlib.contextmanager
-def small_disk(folder, size: str = "1m"):
+def small_disk(folder, size: str = "1m", options: str = ""):
     """A tmpfs of ``size`` mounted at ``folder``; skips where mounting is not allowed."""
     os.makedirs(folder)
-    if subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(folder)]).returncode != 0:
+    mount = ["mount", "-t", "tmpfs", "-o", f"size={size}{options}", "tmpfs", str(folder)]
+    if subprocess.run(mount, capture_output=True).returncode != 0:
         pytest.skip("cannot mount a tmpfs here (needs root)")
     try:
         yield folder
@@ -185,6 +186,13 @@ def test_a_full_disk_before_anything_is_written(tmp_path):
         (line,) = our_lines(out.stderr)
         assert "No space left on device" in line and "run the same command again" in line
         assert not os.path.exists(disk / "r" / "config.json") and temporaries(disk / "r") == []
+
+
+def test_a_read_only_logdir_is_one_line_and_exit_2(tmp_path, capsys):
+    with small_disk(tmp_path / "ro", "64k", ",ro") as disk:
+        assert main(new_run(disk / "r")) == 2
+        (line,) = capsys.readouterr().err.strip().splitlines()
+        assert line.endswith(f"--logdir {str(disk)!r}: {str(disk)!r} cannot be written")
 
 
 def truncate(path) -> None:
