@@ -61,6 +61,7 @@ def test_quick_experiment_then_relaunch_skips_then_resumes(tmp_path, capsys):
         assert int(iterations) >= 40 and 0 < float(length) <= 500
     run_dir = os.path.join(root, "gru-s0")
     assert checkpoint.read_info(run_dir)["step"] == 20_000
+    assert os.listdir(os.path.join(root, "xla_cache"))  # the seeds share their compiled programs
     stamp = os.path.getmtime(os.path.join(run_dir, "checkpoint.npz"))
     capsys.readouterr()
     assert acrobot.main(["--quick", "--root", root]) == 0

@@ -23,7 +23,10 @@ import time
 
 from derl_rnn import checkpoint
 from derl_rnn.cli import to_argv
+from derl_rnn.compile_cache import with_cache
 from derl_rnn.config import TrainConfig
+
+XLA_CACHE = "xla_cache"  # ROOT/xla_cache: XLA's compiled programs, shared by the sweep's runs
 
 
 @dataclasses.dataclass(frozen=True)
@@ -53,9 +56,9 @@ def _run(spec: RunSpec, root: str, args: list[str]) -> int:
     with open(os.path.join(root, spec.name + ".log"), "a") as log:
         log.write(f"$ python -m derl_rnn.run {' '.join(args)}\n")
         log.flush()
-        return subprocess.run(
-            [sys.executable, "-m", "derl_rnn.run", *args], stdout=log, stderr=subprocess.STDOUT
-        ).returncode
+        env = with_cache(dict(os.environ), os.path.join(root, XLA_CACHE))  # a sweep's seeds compile once
+        cmd = [sys.executable, "-m", "derl_rnn.run", *args]
+        return subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, env=env).returncode
 
 
 def launch(specs: list[RunSpec], root: str, workers: int = 2) -> dict[str, int]:
