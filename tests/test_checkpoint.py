@@ -49,12 +49,17 @@ def test_a_checkpoint_loads_by_name_whatever_order_the_layers_were_built_in(tmp_
         np.testing.assert_array_equal(v.numpy(), source_by_path[v.path])
 
 
+def saved_arrays(folder, kind: str) -> dict[str, np.ndarray]:
+    """The arrays of a fresh ``kind`` policy's checkpoint written into ``folder``."""
+    t = trainer(*TINY, "--policy", kind, run_dir=str(folder))
+    os.makedirs(folder, exist_ok=True)
+    t.save()
+    with np.load(folder / "checkpoint.npz") as f:
+        return {k: f[k] for k in f.files}
+
+
 def test_a_checkpoint_of_another_structure_fails_naming_the_array(tmp_path):
-    source = trainer(*TINY, "--policy", "gru", run_dir=str(tmp_path))
-    os.makedirs(tmp_path, exist_ok=True)
-    source.save()
-    with np.load(tmp_path / "checkpoint.npz") as f:
-        data = {k: f[k] for k in f.files}
+    data = saved_arrays(tmp_path, "gru")
     data["policy/actor_cell/kernel_renamed"] = data.pop("policy/actor_cell/kernel")
     np.savez(tmp_path / "checkpoint.npz", **data)
     target = trainer(*TINY, "--policy", "gru")
@@ -79,11 +84,7 @@ def test_a_position_keyed_checkpoint_of_format_1_still_loads(tmp_path):
 
 
 def test_a_checkpoint_from_a_newer_format_is_refused(tmp_path):
-    t = trainer(*TINY, "--policy", "mlp", run_dir=str(tmp_path))
-    os.makedirs(tmp_path, exist_ok=True)
-    t.save()
-    with np.load(tmp_path / "checkpoint.npz") as f:
-        data = {k: f[k] for k in f.files}
+    data = saved_arrays(tmp_path, "mlp")
     np.savez(tmp_path / "checkpoint.npz", **{**data, "format": np.array(checkpoint.FORMAT + 1)})
     with pytest.raises(ValueError, match="upgrade"):
         checkpoint.load(str(tmp_path), trainer(*TINY, "--policy", "mlp").policy)
