@@ -25,5 +25,12 @@ setup(
         "compare": ["ncps>=1.0"],
         # python -m derl_rnn.export --onnx, and the test that runs its model.onnx (1.17: numpy 2, protobuf >= 3.20)
         "onnx": ["tf2onnx>=1.17", "onnxruntime>=1.17"],
+        # --backend ray on the experiment scripts and derl_rnn.tune: one Ray Tune trial per run (tested with 2.61)
+        "ray": ["ray[tune]>=2.50"],
+        # python -m derl_rnn.tune: Optuna's TPE, pruning and journal storage (4.0: JournalFileBackend)
+        "tune": ["optuna>=4.0"],
+        # IQM and stratified-bootstrap intervals in the experiment tables; rliable pins arch < 8, and
+        # arch 7 fails to import under pandas 3
+        "stats": ["rliable>=1.2", "pandas<3"],
     },
 )

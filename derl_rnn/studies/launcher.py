@@ -9,17 +9,27 @@ its output in ``ROOT/NAME.log``. Launching the same sweep again is always safe:
 - an interrupted one (config and checkpoint, short of the total) continues with
   ``--resume``, with ``--total-steps`` when the sweep now asks for more;
 - a folder killed before its first checkpoint holds nothing to keep and starts over.
+
+The runs go to a local pool of ``workers`` processes or, with ``backend="ray"``, one Ray Tune
+trial each on a cluster (``ray_backend``); either way each run plans itself just before it
+starts (``train``), so these promises and the folder layout are the same on both. A file
+``ROOT/NAME.stop`` asks a running run to stop (SIGINT: it exits with its checkpoint intact);
+it is how ``derl_rnn.tune`` prunes a trial wherever it runs, since ROOT is the one place that
+every machine of a study shares.
 """
 
 from __future__ import annotations
 
 import concurrent.futures
+import contextlib
 import dataclasses
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable, Mapping
 
 from derl_rnn import checkpoint
 from derl_rnn.cli import to_argv
@@ -49,45 +59,104 @@ def plan(spec: RunSpec, root: str) -> list[str] | None:
     return to_argv(dataclasses.replace(spec.config, logdir=root, run_name=spec.name))
 
 
-def _run(spec: RunSpec, root: str, args: list[str]) -> int:
+BACKENDS = ("local", "ray")
+STOP_SUFFIX = ".stop"
+RUN = [sys.executable, "-m", "derl_rnn.run"]
+
+
+def thread_env(cpus: int | None) -> dict[str, str]:
+    """The environment that sizes a run's TensorFlow thread pools (and OpenMP's) to ``cpus``, read
+    when TensorFlow starts; empty for None (TensorFlow takes every core it sees)."""
+    if cpus is None:
+        return {}
+    return dict.fromkeys(("TF_NUM_INTRAOP_THREADS", "TF_NUM_INTEROP_THREADS", "OMP_NUM_THREADS"), str(cpus))
+
+
+def request_stop(root: str, name: str) -> None:
+    """Ask run ``name`` of the sweep in ``root`` to stop, wherever it runs (it checks every second)."""
+    with open(os.path.join(root, name + STOP_SUFFIX), "w"):
+        pass
+
+
+def train(spec: RunSpec, root: str, env: Mapping[str, str], where: str = "") -> tuple[bool, int]:
+    """Bring ``spec`` to its total now -> (whether it resumed, exit status; 0 when already finished).
+    ``env`` is added to the run's environment; ``where`` (the machine) goes into its log."""
+    args = plan(spec, root)
+    if args is None:
+        return False, 0
+    stop = os.path.join(root, spec.name + STOP_SUFFIX)
+    with contextlib.suppress(FileNotFoundError):  # an old request: this launch wants the run
+        os.remove(stop)
     with open(os.path.join(root, spec.name + ".log"), "a") as log:
-        log.write(f"$ python -m derl_rnn.run {' '.join(args)}\n")
+        log.write(f"$ python -m derl_rnn.run {' '.join(args)}{f'  # on {where}' if where else ''}\n")
         log.flush()
-        return subprocess.run(
-            [sys.executable, "-m", "derl_rnn.run", *args], stdout=log, stderr=subprocess.STDOUT
-        ).returncode
+        run = subprocess.Popen([*RUN, *args], stdout=log, stderr=subprocess.STDOUT, env={**os.environ, **env})
+        while True:
+            try:
+                return args[0] == "--resume", run.wait(timeout=1)
+            except subprocess.TimeoutExpired:
+                if os.path.exists(stop):
+                    run.send_signal(signal.SIGINT)
+                    os.remove(stop)
 
 
-def launch(specs: list[RunSpec], root: str, workers: int = 2) -> dict[str, int]:
-    """Bring every run of ``specs`` to its total with ``workers`` processes at a time ->
-    exit status by run name (0 for runs already finished). Prints one line per run."""
+def launch(
+    specs: list[RunSpec],
+    root: str,
+    workers: int = 2,
+    backend: str = "local",
+    address: str = "",
+    cpus_per_trial: int | None = None,
+    env: Mapping[str, str] | None = None,
+) -> dict[str, int]:
+    """Bring every run of ``specs`` to its total -> exit status by run name (0 for runs already
+    finished). Prints one line per run. ``backend`` "local": ``workers`` processes at a time;
+    "ray": one trial of ``cpus_per_trial`` CPUs (default 1) per run on the Ray cluster at
+    ``address`` ('' = the one ``ray start`` left on this machine, else a new local one; "auto";
+    host:port), ``workers`` unused. ``cpus_per_trial`` also sizes each run's TensorFlow thread
+    pools; ``env`` adds to each run's environment."""
+    if backend not in BACKENDS:
+        raise ValueError(f"backend {backend!r} is unknown; choose from {', '.join(BACKENDS)}")
     names = [s.name for s in specs]
     if len(set(names)) != len(names):
         raise ValueError("run names in a sweep must be unique")
+    root = os.path.abspath(root)  # Ray trials run in folders of their own
     os.makedirs(root, exist_ok=True)
-    todo, status = {}, {}
+    todo, status = [], {}
     for spec in specs:
         try:
-            todo[spec.name] = (spec, plan(spec, root))
+            args = plan(spec, root)
         except ValueError as e:  # a corrupt folder: the user decides what to do with it
             print(f"{spec.name}: {e}; left as it is", flush=True)
             status[spec.name] = 2
             continue
-        if todo[spec.name][1] is None:
+        if args is None:
             status[spec.name] = 0
             print(f"{spec.name}: finished, skipped", flush=True)
+        else:
+            todo.append(spec)
     start = time.time()
-    with concurrent.futures.ThreadPoolExecutor(max(1, workers)) as pool:
-        futures = {
-            pool.submit(_run, spec, root, args): (name, args[0] == "--resume")
-            for name, (spec, args) in todo.items()
-            if args is not None
-        }
-        for done in concurrent.futures.as_completed(futures):
-            name, resumed = futures[done]
-            status[name] = done.result()
-            how = "resumed" if resumed else "trained"
-            print(
-                f"{name}: {how}, exit {status[name]} ({time.time() - start:.0f} s; log {root}/{name}.log)", flush=True
-            )
+
+    def report(name: str, resumed: bool, code: int) -> None:
+        status[name] = code
+        how = "resumed" if resumed else "trained"
+        print(f"{name}: {how}, exit {code} ({time.time() - start:.0f} s; log {root}/{name}.log)", flush=True)
+
+    cpus = cpus_per_trial or (1 if backend == "ray" else None)
+    run_env = {**thread_env(cpus), **(env or {})}
+    if todo and backend == "ray":
+        from derl_rnn.studies import ray_backend
+
+        ray_backend.launch(todo, root, address, cpus, run_env, report)
+    elif todo:
+        _local(todo, root, workers, run_env, report)
     return {name: status[name] for name in names}
+
+
+def _local(
+    specs: list[RunSpec], root: str, workers: int, env: Mapping[str, str], report: Callable[[str, bool, int], None]
+) -> None:
+    with concurrent.futures.ThreadPoolExecutor(max(1, workers)) as pool:
+        futures = {pool.submit(train, spec, root, env): spec.name for spec in specs}
+        for done in concurrent.futures.as_completed(futures):
+            report(futures[done], *done.result())
