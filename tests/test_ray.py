@@ -1,7 +1,7 @@
-"""The launcher's Ray backend on a two-node Ray cluster on this machine (one CPU each): the Acrobot
-experiment trains through it and a relaunch skips; a run killed mid-run resumes; two trials at once
-land on the two nodes. (A folder killed before its first checkpoint restarts through the same
-``launcher.plan`` on both backends: test_sweep.py.) Skipped without Ray."""
+"""The launcher's Ray backend on a two-node Ray cluster on this machine (one CPU each), with the
+--tiny Acrobot experiment: two trials at once land on the two nodes; the experiment on Ray resumes
+its run killed mid-run, and relaunched it skips it. (A folder killed before its first checkpoint
+restarts through the same ``launcher.plan`` on both backends: test_sweep.py.) Skipped without Ray."""
 
 import os
 import re
@@ -43,35 +43,35 @@ def cluster():
             subprocess.run([RAY, "stop", "--force"], capture_output=True)
 
 
-def acrobot(seed: int, save_every: int) -> RunSpec:
-    """A run as acrobot_gru_reinforce.py --tiny makes it (1000 steps, about two updates)."""
-    config = ReinforceConfig(env="Acrobot-v1", units=16, seq_len=10, total_steps=1000, seed=seed, save_every=save_every)
+def acrobot(seed: int, total: int, save_every: int) -> RunSpec:
+    """A run as acrobot_gru_reinforce.py --tiny makes it (its gru-s0 with 1000 steps: about two updates)."""
+    config = ReinforceConfig(
+        env="Acrobot-v1", units=16, seq_len=10, total_steps=total, seed=seed, save_every=save_every
+    )
     return RunSpec(f"gru-s{seed}", config)
 
 
-def test_ray_experiment_skips_resumes_and_spreads_over_nodes(cluster, tmp_path, capsys):
-    import experiments.acrobot_gru_reinforce as experiment
-
+def test_ray_kill_resume_skip_and_two_nodes_then_the_experiment_resumes_on_ray(cluster, tmp_path, capsys):
     root = str(tmp_path)
-    flags = ["--tiny", "--root", root, "--backend", "ray", "--address", cluster]
-    assert experiment.main(flags) == 0
-    assert "gru-s0: trained, exit 0" in capsys.readouterr().out
-    assert checkpoint.read_info(os.path.join(root, "gru-s0"))["step"] == 1000
-
-    # two runs at once: gru-s1 (a checkpoint every update) dies writing its second, mid-run;
-    # gru-s2 (one checkpoint, at the end) finishes
-    specs = [acrobot(1, save_every=1), acrobot(2, save_every=10)]
+    # two runs at once: gru-s0 (a checkpoint every update) dies writing its second, mid-run;
+    # gru-s1 (one update, one checkpoint) finishes
+    specs = [acrobot(0, 1000, save_every=1), acrobot(1, 500, save_every=10)]
     killed = launch(specs, root, backend="ray", address=cluster, env={KILL_POINT: "checkpoint.npz:2"})
-    assert killed == {"gru-s1": -9, "gru-s2": 0}
-    assert 0 < checkpoint.read_info(os.path.join(root, "gru-s1"))["step"] < 1000
-    assert launch(specs, root, backend="ray", address=cluster) == {"gru-s1": 0, "gru-s2": 0}
-    out = capsys.readouterr().out
-    assert "gru-s1: resumed, exit 0" in out and "gru-s2: finished, skipped" in out
-    assert checkpoint.read_info(os.path.join(root, "gru-s1"))["step"] == 1000
+    assert killed == {"gru-s0": -9, "gru-s1": 0}
+    assert 0 < checkpoint.read_info(os.path.join(root, "gru-s0"))["step"] < 1000
     nodes = []
-    for spec in specs:  # where each ran first: one trial per node
+    for spec in specs:
         with open(os.path.join(root, spec.name + ".log")) as f:
             nodes.append(re.findall(r"# on Ray node (\w+)", f.read())[0])
-    assert len(set(nodes)) == 2
+    assert len(set(nodes)) == 2  # one trial per node
+    # the experiment's sweep is gru-s0 at --tiny: on Ray it resumes it, then relaunched skips it
+    import experiments.acrobot_gru_reinforce as experiment
+
+    flags = ["--tiny", "--root", root, "--backend", "ray", "--address", cluster]
+    capsys.readouterr()
+    assert experiment.main(flags) == 0
+    assert "gru-s0: resumed, exit 0" in capsys.readouterr().out
+    assert checkpoint.read_info(os.path.join(root, "gru-s0"))["step"] == 1000
     assert experiment.main(flags) == 0
     assert "gru-s0: finished, skipped" in capsys.readouterr().out
+    assert os.path.getsize(os.path.join(root, "episode_length.png")) > 0

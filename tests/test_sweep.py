@@ -5,6 +5,7 @@ import json
 import os
 
 import numpy as np
+import pytest
 
 from derl_rnn import checkpoint
 from derl_rnn.cli import to_argv
@@ -71,3 +72,26 @@ def test_quick_experiment_then_relaunch_skips_then_resumes(tmp_path, capsys):
     assert launch([RunSpec("gru-s0", ReinforceConfig(total_steps=20500))], root) == {"gru-s0": 0}
     assert "resumed, exit 0" in capsys.readouterr().out
     assert checkpoint.read_info(run_dir)["step"] == 20_500
+
+
+def test_launch_flags_reach_the_launcher_and_bad_ones_exit_2(monkeypatch, capsys):
+    import importlib.util
+
+    from derl_rnn.studies import experiment
+    from derl_rnn.studies.launcher import launch_options, thread_env
+
+    p = experiment.parser("doc")
+    args = p.parse_args(["--backend", "local", "--cpus-per-trial", "3", "--workers", "4"])
+    assert launch_options(args) == dict(workers=4, backend="local", address="", cpus_per_trial=3)
+    assert thread_env(3)["TF_NUM_INTRAOP_THREADS"] == "3" and thread_env(None) == {}
+    find_spec = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name: None if name == "ray" else find_spec(name))
+    for argv, named in [
+        (["--backend", "ray"], 'pip install -e ".[ray]"'),
+        (["--backend", "slurm"], "'slurm'"),
+        (["--address", "10.0.0.1"], "host:port"),
+    ]:
+        with pytest.raises(SystemExit) as stop:
+            p.parse_args(argv)
+        err = capsys.readouterr().err
+        assert stop.value.code == 2 and len(err.strip().splitlines()) == 1 and named in err

@@ -11,9 +11,7 @@ from __future__ import annotations
 
 import argparse
 import csv
-import importlib.util
 import os
-import re
 from collections.abc import Mapping, Sequence
 from typing import Any, TypeVar
 
@@ -21,7 +19,7 @@ from derl_rnn.analysis.agent import Agent
 from derl_rnn.analysis.failures import FailureReport, failure_rate
 from derl_rnn.cli import Parser, positive_int
 from derl_rnn.config import OdeOptions, PPOConfig, with_preset
-from derl_rnn.studies.launcher import BACKENDS, RunSpec, launch
+from derl_rnn.studies.launcher import RunSpec, add_launch_flags, launch, launch_options
 
 T = TypeVar("T")
 K = TypeVar("K")
@@ -47,44 +45,6 @@ def parser(doc: str, seeds: bool = True) -> argparse.ArgumentParser:
     if seeds:
         p.add_argument("--seeds", type=positive_int, default=3, help="seeds per setting (--quick, --tiny: fewer)")
     return p
-
-
-def backend(text: str) -> str:
-    """--backend: checked when parsed, so that a missing Ray stops the script before any run."""
-    if text not in BACKENDS:
-        raise argparse.ArgumentTypeError(f"{text!r} is unknown; choose from {', '.join(BACKENDS)}")
-    if text == "ray" and importlib.util.find_spec("ray") is None:
-        raise argparse.ArgumentTypeError('ray needs Ray installed: pip install -e ".[ray]"')
-    return text
-
-
-def ray_address(text: str) -> str:
-    if text not in ("", "auto") and not re.fullmatch(r"[^\s:/]+:\d+", text):
-        raise argparse.ArgumentTypeError(f"{text!r} is not auto or host:port")
-    return text
-
-
-def add_launch_flags(p: argparse.ArgumentParser) -> None:
-    """Where and how the runs train (the launcher's arguments); ``launch_options`` reads them back."""
-    p.add_argument("--workers", type=positive_int, default=2, help="training processes at a time (--backend local)")
-    p.add_argument("--backend", type=backend, default="local", help=f"where the runs train: {', '.join(BACKENDS)}")
-    p.add_argument(
-        "--address",
-        type=ray_address,
-        default="",
-        help="the Ray cluster: '' = the one `ray start` left on this machine, else a new local one; auto; host:port",
-    )
-    p.add_argument(
-        "--cpus-per-trial",
-        type=positive_int,
-        default=None,
-        help="CPUs of one run: its TensorFlow thread pools and, on Ray, its request (default: local all, Ray 1)",
-    )
-
-
-def launch_options(args: argparse.Namespace) -> dict[str, Any]:
-    """The keyword arguments of ``launcher.launch`` that the flags of ``add_launch_flags`` give."""
-    return dict(workers=args.workers, backend=args.backend, address=args.address, cpus_per_trial=args.cpus_per_trial)
 
 
 def size(args: argparse.Namespace) -> str:

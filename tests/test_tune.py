@@ -1,0 +1,75 @@
+"""python -m derl_rnn.tune: trials train through the launcher and land in a journal that a second
+invocation continues; the pruner's verdict, taken from progress.csv, stops a run. Skipped without Optuna."""
+
+import csv
+import json
+import os
+import sys
+import threading
+import time
+
+import pytest
+
+from derl_rnn import tune
+from derl_rnn.config import PPOConfig
+from derl_rnn.studies import launcher
+
+optuna = pytest.importorskip("optuna")
+FIXED = ["--", "--num-envs", "2", "--steps-per-env", "64", "--epochs", "1", "--minibatches", "2", "--jit", "false"]
+
+
+def test_search_runs_trials_and_a_second_invocation_continues_the_study(tmp_path, capsys):
+    space = tmp_path / "space.json"
+    space.write_text(json.dumps({"lr": {"low": 1e-4, "high": 3e-3, "log": True}, "units": {"choices": [8, 16]}}))
+    root = tmp_path / "runs"
+    flags = ["--space", str(space), "--root", str(root), "--seed", "0"]
+    assert tune.main([*flags, "--trials", "1", *FIXED, "--total-steps", "256"]) == 0
+    journal = root / "study.journal"
+    assert journal.stat().st_size > 0
+    capsys.readouterr()
+    assert tune.main([*flags, "--trials", "2", *FIXED, "--total-steps", "256"]) == 0
+    out = capsys.readouterr().out  # the study went on with one new trial
+    assert "trial-0001: trained, exit 0" in out and "trial-0000:" not in out
+    storage = optuna.storages.JournalStorage(optuna.storages.journal.JournalFileBackend(str(journal)))
+    trials = optuna.load_study(study_name="derl_rnn", storage=storage).trials
+    assert [t.state for t in trials] == [optuna.trial.TrialState.COMPLETE] * 2
+    assert all(t.params["units"] in (8, 16) and 1e-4 <= t.params["lr"] <= 3e-3 for t in trials)
+    assert all(len(t.intermediate_values) == tune.REPORTS for t in trials)  # every tenth of 256 steps reported
+    with open(root / "trials.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert sorted(int(r["trial"]) for r in rows) == [0, 1] and (root / "importance.png").stat().st_size > 0
+    for t in trials:
+        assert json.load(open(root / f"trial-{t.number:04d}" / "config.json"))["units"] == t.params["units"]
+
+
+def test_bad_space_is_one_line_exit_2(tmp_path, capsys):
+    for text, named in [("{", "--space"), ('{"lr": {"low": 1}}', "'lr'"), ('{"colour": {"choices": [1]}}', "colour")]:
+        (tmp_path / "space.json").write_text(text)
+        with pytest.raises(SystemExit) as stop:
+            tune.main(["--space", str(tmp_path / "space.json"), "--root", str(tmp_path)])
+        err = capsys.readouterr().err
+        assert stop.value.code == 2 and len(err.strip().splitlines()) == 1 and named in err
+
+
+class AlwaysPrune(optuna.pruners.BasePruner):
+    def prune(self, study, trial):
+        return True
+
+
+def test_a_pruned_trial_gets_a_stop_request_and_its_run_stops(tmp_path, monkeypatch):
+    root = str(tmp_path)
+    trial = optuna.create_study(pruner=AlwaysPrune()).ask()
+    os.makedirs(tmp_path / "trial-0000")
+    (tmp_path / "trial-0000" / "progress.csv").write_text("step,episode_length\n100,20\n200,30\n")
+    watch = tune.Watch(root, "episode_length", {"trial-0000": (trial, 1000)})
+    watch.poll()
+    assert trial.storage.get_trial(trial._trial_id).intermediate_values == {1: 20.0}
+    assert watch.pruned == {"trial-0000"} and os.path.exists(tmp_path / "trial-0000.stop")
+    # the launcher, on whichever backend, interrupts a run so asked (a sleeper stands in for derl_rnn.run);
+    # a request left from before is dropped when the run starts
+    monkeypatch.setattr(launcher, "RUN", [sys.executable, "-c", "import time; time.sleep(60)"])
+    launcher.request_stop(root, "new")
+    threading.Timer(1.0, launcher.request_stop, (root, "new")).start()
+    start = time.time()
+    resumed, code = launcher.train(launcher.RunSpec("new", PPOConfig(total_steps=1024)), root, {})
+    assert not resumed and code != 0 and 1 < time.time() - start < 30
