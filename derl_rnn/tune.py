@@ -24,6 +24,7 @@ ROOT/importance.png (parameter importances). Needs the extra: ``pip install -e "
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib.util
 import json
 import math
@@ -222,7 +223,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--window", type=int, default=0, help="objective: the metric's mean over the last N steps (0: all)")
     p.add_argument("--prune-after", type=int, default=4, help="trials that finish before pruning starts")
     p.add_argument("--seed", type=int, default=None, help="the sampler's seed (default: random)")
-    add_launch_flags(p)  # --workers: trials at a time, on either backend
+    add_launch_flags(p, workers_help="trials at a time, on either backend (a batch: asked, trained, told together)")
     return p
 
 
@@ -258,8 +259,13 @@ def main(argv: list[str] | None = None) -> int:
         pruner=optuna.pruners.MedianPruner(n_startup_trials=args.prune_after, n_warmup_steps=REPORTS // 5),
     )
     start = time.time()
-    while (finished := sum(t.state.is_finished() for t in study.trials)) < args.trials:
-        run_batch(study, args, base, space, root, min(args.workers, args.trials - finished))
+    with contextlib.ExitStack() as stack:
+        if args.backend == "ray":  # one connection for every batch
+            from derl_rnn.studies import ray_backend
+
+            stack.enter_context(ray_backend.cluster(args.address))
+        while (finished := sum(t.state.is_finished() for t in study.trials)) < args.trials:
+            run_batch(study, args, base, space, root, min(args.workers, args.trials - finished))
     print(f"study {args.study!r}: {finished} finished trials ({time.time() - start:.0f} s here)", flush=True)
     write_results(study, root, space)
     return 0

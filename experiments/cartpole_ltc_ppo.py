@@ -7,7 +7,8 @@ neurons and the 2x64 MLP reference, several seeds each. The report's claims: the
 fastest LTC converges in about 30,000 steps, the MLP about 3 times faster, and fewer
 neurons learn more slowly. Writes ``ROOT/episode_length.png`` (the env's own episode
 length, mean of the last 20 episodes, against env steps) and ``ROOT/convergence.csv``:
-env steps to convergence, the first step where that mean reaches 950.
+env steps to convergence, the first step where that mean reaches 950, and the final mean length,
+per seed and as the IQM across seeds with its 95% bootstrap interval (with the ``stats`` extra).
 
     python experiments/cartpole_ltc_ppo.py [--quick | --tiny] [--workers N] [--seeds N]
 """
@@ -17,7 +18,7 @@ import sys
 
 import numpy as np
 
-from derl_rnn.analysis.curves import first_reach, plot_curves, read_curve
+from derl_rnn.analysis.curves import plot_curves
 from derl_rnn.studies import experiment
 
 
@@ -44,7 +45,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     rows = []
     for label, dirs in groups.items():
-        reached = [first_reach(*read_curve(d), experiment.CONVERGED_LENGTH) for d in dirs]
+        reached, finals = experiment.seed_results(dirs)
         hits = [r for r in reached if r is not None]
         rows.append(
             (
@@ -52,13 +53,23 @@ def main(argv: list[str] | None = None) -> int:
                 f"{len(hits)}/{len(dirs)}",
                 int(np.mean(hits)) if hits else None,
                 " ".join("-" if r is None else str(int(r)) for r in reached),
+                " ".join(f"{f:.0f}" for f in finals),
+                *experiment.iqm_cells(args, reached, finals, steps),
             )
         )
     experiment.write_table(
         os.path.join(root, "convergence.csv"),
-        ("policy", "converged", "mean steps to 950", "steps to 950 per seed"),
+        (
+            "policy",
+            "converged",
+            "mean steps to 950",
+            "steps to 950 per seed",
+            "final mean length per seed",
+            *experiment.IQM_COLUMNS,
+        ),
         rows,
     )
+    experiment.stats_note()
     return 0 if any(groups.values()) else 1
 
 

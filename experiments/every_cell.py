@@ -8,17 +8,22 @@ single steps as the memoryless reference). Writes ``ROOT/cartpole.png`` and
 ``ROOT/masked.png`` (episode length against env steps, mean and range over seeds) and
 ``ROOT/every_cell.csv``: per task and kind, seeds that reached a mean length of 950,
 env steps to it per seed, best and final mean length, failures of the final policies in
-the report's protocol (20 x 128 steps) and end-to-end env steps/s.
+the report's protocol (20 x 128 steps), end-to-end env steps/s, and the IQM across seeds of
+the steps to 950 and of the final length with 95% bootstrap intervals; and ``ROOT/profile.png``,
+the kinds' performance profiles over both tasks (final mean length / 1000; both need the
+``stats`` extra).
 
     python experiments/every_cell.py [--quick | --tiny] [--workers N] [--seeds N] [--kinds ltc,gru] [--tasks masked]
 """
 
+import argparse
 import os
 import sys
 
 import numpy as np
 
-from derl_rnn.analysis.curves import first_reach, plot_curves, read_curve
+from derl_rnn.analysis import stats
+from derl_rnn.analysis.curves import plot_curves, read_curve
 from derl_rnn.config import POLICY_KINDS
 from derl_rnn.studies import experiment
 
@@ -31,19 +36,43 @@ def steps_per_s(run_dir: str) -> float:
     return float(rate[-1])
 
 
-def summary_row(task: str, kind: str, dirs: list[str], failures: list[int]) -> tuple:
-    curves = [read_curve(d) for d in dirs]
-    reached = [first_reach(x, y, experiment.CONVERGED_LENGTH) for x, y in curves]
+def summary_row(
+    args: argparse.Namespace, task: str, kind: str, dirs: list[str], failures: list[int], budget: int
+) -> tuple:
+    reached, finals = experiment.seed_results(dirs)
     fmt = lambda values: " / ".join(values)  # noqa: E731
     return (
         task,
         kind,
         f"{sum(r is not None for r in reached)}/{len(dirs)}",
         fmt("-" if r is None else str(int(r)) for r in reached),
-        fmt(f"{y.max():.0f}" for _, y in curves),
-        fmt(f"{y[-1]:.0f}" for _, y in curves),
+        fmt(f"{read_curve(d)[1].max():.0f}" for d in dirs),
+        fmt(f"{f:.0f}" for f in finals),
         fmt(str(f) for f in failures),
         f"{np.median([steps_per_s(d) for d in dirs]):.0f}",
+        *experiment.iqm_cells(args, reached, finals, budget),
+    )
+
+
+def plot_profile(
+    args: argparse.Namespace, groups: dict[tuple[str, str], list[str]], tasks: list[str], kinds: list[str], path: str
+) -> str:
+    """Performance profiles of the final mean length / 1000, the tasks as strata (the seeds each kind
+    finished on every task)."""
+    scores = {}
+    for kind in kinds:
+        finals = [experiment.seed_results(groups[(task, kind)])[1] for task in tasks]
+        runs = min(len(f) for f in finals)
+        if runs:
+            scores[kind] = np.array([f[:runs] for f in finals]).T / 1000
+    reps = experiment.pick(args, stats.REPS, stats.REPS, 100)
+    return stats.plot_performance_profile(
+        scores,
+        np.linspace(0, 1, 101),
+        path,
+        xlabel="final mean episode length / 1000 (tau)",
+        title=f"Performance profiles over {' and '.join(tasks)}",
+        reps=reps,
     )
 
 
@@ -92,7 +121,9 @@ def main(argv: list[str] | None = None) -> int:
         )
     runs, eval_steps = experiment.pick(args, (20, 128), (20, 128), (2, 128))
     rows = [
-        summary_row(task, kind, dirs, [r.total for r in experiment.evaluate_runs(dirs, runs, eval_steps)])
+        summary_row(
+            args, task, kind, dirs, [r.total for r in experiment.evaluate_runs(dirs, runs, eval_steps)], budgets[task]
+        )
         for (task, kind), dirs in groups.items()
         if dirs
     ]
@@ -107,9 +138,13 @@ def main(argv: list[str] | None = None) -> int:
             "final mean length",
             f"failures in {runs} x {eval_steps}",
             "steps/s",
+            *experiment.IQM_COLUMNS,
         ),
         rows,
     )
+    experiment.stats_note()
+    if rows and stats.available():
+        print(plot_profile(args, groups, tasks, kinds, os.path.join(root, "profile.png")))
     return 0 if rows else 1
 
 

@@ -5,8 +5,10 @@ estimate them from what it has seen. The recurrent policies (LTC, centred LTC, G
 train with truncated BPTT over sequences of 8 steps (``--seq-len 8``: memory needs
 gradients through time), the MLP (2x64, memoryless) with single steps, all with the
 same budget and the report's PPO settings and reward. The report could not solve a
-masked task with LTC cells. Writes ``ROOT/episode_length.png`` and ``ROOT/failures.csv``
-(failure protocol on each final policy, on the masked env).
+masked task with LTC cells. Writes ``ROOT/episode_length.png``, ``ROOT/failures.csv``
+(failure protocol on each final policy, on the masked env) and ``ROOT/summary.csv`` (per policy:
+steps to 950 and final mean length per seed, and their IQM across seeds with 95% bootstrap
+intervals, with the ``stats`` extra).
 
     python experiments/masked_cartpole.py [--quick | --tiny] [--workers N] [--seeds N]
 """
@@ -58,6 +60,21 @@ def main(argv: list[str] | None = None) -> int:
         ("policy", "run", f"failures in {runs} x {eval_steps} steps", "mean return per run"),
         rows,
     )
+    summary = []
+    for label, dirs in groups.items():
+        if dirs:
+            reached, finals = experiment.seed_results(dirs)
+            per_seed = (
+                " ".join("-" if r is None else str(int(r)) for r in reached),
+                " ".join(f"{f:.0f}" for f in finals),
+            )
+            summary.append((label, *per_seed, *experiment.iqm_cells(args, reached, finals, steps)))
+    experiment.write_table(
+        os.path.join(root, "summary.csv"),
+        ("policy", "steps to 950 per seed", "final mean length per seed", *experiment.IQM_COLUMNS),
+        summary,
+    )
+    experiment.stats_note()
     return 0 if any(groups.values()) else 1
 
 

@@ -7,12 +7,17 @@ import os
 
 import pytest
 
+from derl_rnn.analysis import stats
+
 PNG = b"\x89PNG"
 # script -> (files under ROOT, {CSV: its first column, one row per run or setting})
 TINY = {
     "cartpole_ltc_ppo": (["episode_length.png"], {"convergence.csv": ["LTC 5", "MLP 2x64"]}),
     "neuron_count": (["failures.png"], {"failures.csv": ["5", "5", "6", "6"]}),  # at 128 steps and at the end
-    "masked_cartpole": (["episode_length.png"], {"failures.csv": ["LTC 16", "centred LTC 16", "GRU 16", "MLP 2x64"]}),
+    "masked_cartpole": (
+        ["episode_length.png"],
+        {name: ["LTC 16", "centred LTC 16", "GRU 16", "MLP 2x64"] for name in ("failures.csv", "summary.csv")},
+    ),
     "portraits": (
         [
             f"figures/ltc{n}-s0_{kind}.png"
@@ -22,7 +27,10 @@ TINY = {
         {},
     ),
     # two kinds stand for all nine: the script's loop is the same for each
-    "every_cell": (["cartpole.png", "masked.png"], {"every_cell.csv": ["cartpole"] * 2 + ["masked"] * 2}),
+    "every_cell": (
+        ["cartpole.png", "masked.png"] + (["profile.png"] if stats.available() else []),
+        {"every_cell.csv": ["cartpole"] * 2 + ["masked"] * 2},
+    ),
 }
 EXTRA = {"every_cell": ["--kinds", "mlp,ltc"]}
 

@@ -15,7 +15,9 @@ import os
 from collections.abc import Mapping, Sequence
 from typing import Any, TypeVar
 
+from derl_rnn.analysis import stats
 from derl_rnn.analysis.agent import Agent
+from derl_rnn.analysis.curves import first_reach, read_curve
 from derl_rnn.analysis.failures import FailureReport, failure_rate
 from derl_rnn.cli import Parser, positive_int
 from derl_rnn.config import OdeOptions, PPOConfig, with_preset
@@ -32,6 +34,7 @@ TINY_PPO: dict[str, Any] = dict(
     num_envs=2, steps_per_env=64, epochs=2, minibatches=2, ode=OdeOptions(solver="euler", unfolds=1)
 )
 CONVERGED_LENGTH = 950.0  # the mean episode length (of 1000 at most) that counts as solved
+IQM_COLUMNS = ("IQM steps to 950 [95% CI]", "IQM final mean length [95% CI]")
 
 
 def parser(doc: str, seeds: bool = True) -> argparse.ArgumentParser:
@@ -107,3 +110,27 @@ def write_table(path: str, header: Sequence[str], rows: Sequence[Sequence]) -> s
     for r in text:
         print("  ".join(c.rjust(w) for c, w in zip(r, widths)))
     return path
+
+
+def seed_results(run_dirs: Sequence[str]) -> tuple[list[float | None], list[float]]:
+    """Per run: (env steps to a mean episode length of 950, None where never; the final mean length)."""
+    curves = [read_curve(d) for d in run_dirs]
+    return [first_reach(x, y, CONVERGED_LENGTH) for x, y in curves], [float(y[-1]) for _, y in curves]
+
+
+def iqm_cells(
+    args: argparse.Namespace, reached: Sequence[float | None], finals: Sequence[float], budget: int
+) -> tuple[str | None, str | None]:
+    """The ``IQM_COLUMNS`` across seeds (a seed that never reached 950 counts as the budget, the least
+    it would have needed) -> None, None without rliable, which ``stats_note`` then explains."""
+    if not stats.available():
+        return None, None
+    reps = pick(args, stats.REPS, stats.REPS, 100)  # --tiny: a smoke test of the pipeline
+    steps = [budget if r is None else r for r in reached]
+    return tuple(stats.format_ci(*stats.iqm_ci(v, reps=reps)) for v in (steps, finals))
+
+
+def stats_note() -> None:
+    """Says why the IQM columns are empty, when they are."""
+    if not stats.available():
+        print('note: the IQM columns need rliable: pip install -e ".[stats]"')

@@ -181,9 +181,11 @@ def ray_address(text: str) -> str:
     return text
 
 
-def add_launch_flags(p: argparse.ArgumentParser) -> None:
+def add_launch_flags(
+    p: argparse.ArgumentParser, workers_help: str = "training processes at a time (--backend local)"
+) -> None:
     """Where and how the runs train (the launcher's arguments); ``launch_options`` reads them back."""
-    p.add_argument("--workers", type=positive_int, default=2, help="training processes at a time (--backend local)")
+    p.add_argument("--workers", type=positive_int, default=2, help=workers_help)
     p.add_argument("--backend", type=backend, default="local", help=f"where the runs train: {', '.join(BACKENDS)}")
     p.add_argument(
         "--address",

@@ -13,9 +13,10 @@ Needs the optional extra: ``pip install -e ".[ray]"`` on every node.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from typing import Any
 
 import ray
@@ -40,6 +41,20 @@ class _Report(tune.Callback):
         self.report(trial.config["name"], result["resumed"], result["exit_status"])
 
 
+@contextlib.contextmanager
+def cluster(address: str) -> Iterator[None]:
+    """Connected to the cluster at ``address`` for the block ('' = the one ``ray start`` left here, else a
+    new local one, shut down after it); a connection already open is kept as it is."""
+    started = not ray.is_initialized()
+    if started:
+        ray.init(address=address or None, log_to_driver=False)
+    try:
+        yield
+    finally:
+        if started:
+            ray.shutdown()
+
+
 def launch(
     specs: list[RunSpec],
     root: str,
@@ -50,10 +65,7 @@ def launch(
 ) -> None:
     """Run ``specs`` as trials of ``cpus`` CPUs on the cluster at ``address`` ('' = the one ``ray
     start`` left here, else a new local one); ``report(name, resumed, exit status)`` per run."""
-    started = not ray.is_initialized()
-    if started:
-        ray.init(address=address or None, log_to_driver=False)
-    try:
+    with cluster(address):
         trainable = tune.with_parameters(_trial, specs={s.name: s for s in specs}, root=root, env=dict(env))
         tuner = tune.Tuner(
             tune.with_resources(trainable, {"cpu": cpus}),
@@ -70,6 +82,3 @@ def launch(
             if result.error is not None:  # the trial itself failed every try, not its run
                 print(f"{result.config['name']}: Ray trial failed: {result.error}", flush=True)
                 report(result.config["name"], False, 1)
-    finally:
-        if started:
-            ray.shutdown()
