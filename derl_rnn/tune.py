@@ -153,10 +153,16 @@ def run_batch(study: Any, args: argparse.Namespace, base: TrainConfig, space: di
     statuses: dict[str, int] = {}
     trainer = threading.Thread(target=lambda: statuses.update(launch(specs, root, **launch_options(args))), daemon=True)
     trainer.start()
-    while trainer.is_alive():
+    try:
+        while trainer.is_alive():
+            watch.poll()
+            trainer.join(POLL_S)
         watch.poll()
-        trainer.join(POLL_S)
-    watch.poll()
+    except ValueError:  # progress.csv has no column --metric: stop the batch, then say so
+        for name in asked:
+            request_stop(root, name)
+        trainer.join()
+        raise
     for name, (trial, config) in asked.items():
         value = math.nan
         if statuses.get(name) == 0:
@@ -222,7 +228,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--direction", choices=("maximize", "minimize"), default="maximize")
     p.add_argument("--window", type=int, default=0, help="objective: the metric's mean over the last N steps (0: all)")
     p.add_argument("--prune-after", type=int, default=4, help="trials that finish before pruning starts")
-    p.add_argument("--seed", type=int, default=None, help="the sampler's seed (default: random)")
+    p.add_argument("--seed", type=int, default=None, help="the sampler's seed (None: random)")
     add_launch_flags(p, workers_help="trials at a time, on either backend (a batch: asked, trained, told together)")
     return p
 
@@ -265,7 +271,10 @@ def main(argv: list[str] | None = None) -> int:
 
             stack.enter_context(ray_backend.cluster(args.address))
         while (finished := sum(t.state.is_finished() for t in study.trials)) < args.trials:
-            run_batch(study, args, base, space, root, min(args.workers, args.trials - finished))
+            try:
+                run_batch(study, args, base, space, root, min(args.workers, args.trials - finished))
+            except ValueError as e:
+                p.error(f"--metric {args.metric!r}: {e}")
     print(f"study {args.study!r}: {finished} finished trials ({time.time() - start:.0f} s here)", flush=True)
     write_results(study, root, space)
     return 0
