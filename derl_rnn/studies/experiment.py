@@ -15,11 +15,13 @@ import os
 from collections.abc import Mapping, Sequence
 from typing import Any, TypeVar
 
+from derl_rnn.analysis import stats
 from derl_rnn.analysis.agent import Agent
+from derl_rnn.analysis.curves import first_reach, read_curve
 from derl_rnn.analysis.failures import FailureReport, failure_rate
 from derl_rnn.cli import Parser, positive_int
 from derl_rnn.config import OdeOptions, PPOConfig, with_preset
-from derl_rnn.studies.launcher import RunSpec, launch
+from derl_rnn.studies.launcher import RunSpec, add_launch_flags, launch, launch_options
 
 T = TypeVar("T")
 K = TypeVar("K")
@@ -32,6 +34,7 @@ TINY_PPO: dict[str, Any] = dict(
     num_envs=2, steps_per_env=64, epochs=2, minibatches=2, ode=OdeOptions(solver="euler", unfolds=1)
 )
 CONVERGED_LENGTH = 950.0  # the mean episode length (of 1000 at most) that counts as solved
+IQM_COLUMNS = ("IQM steps to 950 [95% CI]", "IQM final mean length [95% CI]")
 
 
 def parser(doc: str, seeds: bool = True) -> argparse.ArgumentParser:
@@ -41,7 +44,7 @@ def parser(doc: str, seeds: bool = True) -> argparse.ArgumentParser:
     size.add_argument("--quick", action="store_true", help="a few minutes: fewer runs and steps")
     size.add_argument("--tiny", action="store_true", help="a smoke test of under a minute")
     p.add_argument("--root", default="", help="folder of the runs and figures ('' = runs/<script>[-quick|-tiny])")
-    p.add_argument("--workers", type=positive_int, default=2, help="training processes at a time")
+    add_launch_flags(p)
     if seeds:
         p.add_argument("--seeds", type=positive_int, default=3, help="seeds per setting (--quick, --tiny: fewer)")
     return p
@@ -88,7 +91,7 @@ def _succeeded(statuses: dict[str, int]) -> list[str]:
 def train_groups(args: argparse.Namespace, root: str, specs: Mapping[K, Sequence[RunSpec]]) -> dict[K, list[str]]:
     """Launch every run of every group (label -> runs, e.g. the seeds of one setting) ->
     label -> folders of the runs that trained to the end."""
-    statuses = launch([spec for group in specs.values() for spec in group], root, args.workers)
+    statuses = launch([spec for group in specs.values() for spec in group], root, **launch_options(args))
     done = set(_succeeded(statuses))
     return {label: [os.path.join(root, s.name) for s in group if s.name in done] for label, group in specs.items()}
 
@@ -107,3 +110,27 @@ def write_table(path: str, header: Sequence[str], rows: Sequence[Sequence]) -> s
     for r in text:
         print("  ".join(c.rjust(w) for c, w in zip(r, widths)))
     return path
+
+
+def seed_results(run_dirs: Sequence[str]) -> tuple[list[float | None], list[float]]:
+    """Per run: (env steps to a mean episode length of 950, None where never; the final mean length)."""
+    curves = [read_curve(d) for d in run_dirs]
+    return [first_reach(x, y, CONVERGED_LENGTH) for x, y in curves], [float(y[-1]) for _, y in curves]
+
+
+def iqm_cells(
+    args: argparse.Namespace, reached: Sequence[float | None], finals: Sequence[float], budget: int
+) -> tuple[str | None, str | None]:
+    """The ``IQM_COLUMNS`` across seeds (a seed that never reached 950 counts as the budget, the least
+    it would have needed) -> None, None without rliable, which ``stats_note`` then explains."""
+    if not stats.available():
+        return None, None
+    reps = pick(args, stats.REPS, stats.REPS, 100)  # --tiny: a smoke test of the pipeline
+    steps = [budget if r is None else r for r in reached]
+    return tuple(stats.format_ci(*stats.iqm_ci(v, reps=reps)) for v in (steps, finals))
+
+
+def stats_note() -> None:
+    """Says why the IQM columns are empty, when they are."""
+    if not stats.available():
+        print('note: the IQM columns need rliable: pip install -e ".[stats]"')
