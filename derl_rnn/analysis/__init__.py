@@ -9,3 +9,7 @@ and every plot is drawn on a bare ``matplotlib.figure.Figure`` (Agg, no display)
 - ``portraits``, ``responses``, ``activations``, ``cell_drawing``: report figs. 8-12;
 - ``curves``: learning curves over seeds from progress.csv or TensorBoard events.
 """
+
+from derl_rnn.quiet import import_tensorflow
+
+import_tensorflow()  # scripts load TensorFlow through these modules: without its C++ noise
