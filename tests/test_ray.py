@@ -18,6 +18,11 @@ from derl_rnn.files import KILL_POINT
 from derl_rnn.studies.launcher import RunSpec, launch
 
 pytest.importorskip("ray.tune")
+if not os.environ.get("DERL_RNN_CLUSTER_TESTS"):  # #10: the cluster tests may have a run of their own
+    pytest.skip(
+        "starts a two-node Ray cluster (about 80 s): DERL_RNN_CLUSTER_TESTS=1 runs it, as .ci/run does",
+        allow_module_level=True,
+    )
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RAY = os.path.join(os.path.dirname(sys.executable), "ray")
 
