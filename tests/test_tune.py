@@ -67,7 +67,10 @@ def test_a_pruned_trial_gets_a_stop_request_and_its_run_stops(tmp_path, monkeypa
     assert watch.pruned == {"trial-0000"} and os.path.exists(tmp_path / "trial-0000.stop")
     # the launcher, on whichever backend, interrupts a run so asked (a sleeper stands in for derl_rnn.run);
     # a request left from before is dropped when the run starts
-    monkeypatch.setattr(launcher, "RUN", [sys.executable, "-c", "import time; time.sleep(60)"])
+    # the sleeper installs Python's SIGINT handler itself, as derl_rnn.run does: a process started in the
+    # background (nohup, CI) inherits SIGINT ignored, and Python then leaves it ignored
+    sleeper = "import signal, time; signal.signal(signal.SIGINT, signal.default_int_handler); time.sleep(60)"
+    monkeypatch.setattr(launcher, "RUN", [sys.executable, "-c", sleeper])
     launcher.request_stop(root, "new")
     threading.Timer(1.0, launcher.request_stop, (root, "new")).start()
     start = time.time()
