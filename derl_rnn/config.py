@@ -153,7 +153,10 @@ class TrainConfig:
     critic: str = critic_field("same")
     units: int | None = option(None, "width (MLP: two layers of it)", low=1, kind=int)
     num_envs: int = option(16, "envs in the vector env", low=1)
-    asynchronous: bool = option(False, "step the envs in subprocesses")
+    asynchronous: bool = option(False, "step each env in a subprocess of its own (gymnasium's AsyncVectorEnv)")
+    env_workers: int = option(
+        0, "step the envs in N worker processes, N groups; the policy acts on one group while another steps", low=0
+    )
     total_steps: int = option(150_000, "env steps to train for", low=1)
     steps_per_env: int = option(128, "rollout length per env and update", low=1)
     seq_len: int = option(
@@ -196,6 +199,15 @@ class TrainConfig:
             raise ValueError(
                 f"--total-steps {self.total_steps} is not a multiple of --num-envs {self.num_envs} (all envs step "
                 f"together); use {lower or self.num_envs} or {lower + self.num_envs}"
+            )
+        if self.env_workers > self.num_envs:
+            raise ValueError(
+                f"--env-workers {self.env_workers} is more than --num-envs {self.num_envs}; each worker steps at "
+                f"least one env: use 0 to {self.num_envs}"
+            )
+        if self.env_workers and self.asynchronous:
+            raise ValueError(
+                f"--env-workers {self.env_workers} needs --asynchronous false (it steps the envs in its own workers)"
             )
         if self.critic == "none" and self.needs_critic:
             raise ValueError(f"--critic none is not allowed with --alg {self.alg} (it needs a value function)")

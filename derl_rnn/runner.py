@@ -7,6 +7,7 @@ import numpy as np
 import tensorflow as tf
 
 from derl_rnn.data import Rollout
+from derl_rnn.env_groups import LocalEnvs, VecStep, WorkerEnvs
 from derl_rnn.envs import ObsNormalizer, RewardScaler
 from derl_rnn.policy import ActorCritic
 
@@ -16,7 +17,7 @@ class Runner:
 
     def __init__(
         self,
-        envs: gym.vector.VectorEnv,
+        envs: LocalEnvs | WorkerEnvs,
         policy: ActorCritic,
         obs_norm: ObsNormalizer,
         reward_scaler: RewardScaler,
@@ -32,9 +33,17 @@ class Runner:
         self.low, self.high = (space.low, space.high) if isinstance(space, gym.spaces.Box) else (None, None)
 
     def reset(self, seed: int | None = None) -> None:
-        obs, _ = self.envs.reset(seed=seed)
-        self.obs = self.obs_norm(obs, update=True)
+        self.obs = self.obs_norm(self.envs.reset(seed=seed), update=True)
         self.state = self.policy.initial_state(self.n)
+
+    def act_and_step(self) -> tuple[list[np.ndarray], VecStep]:
+        """One act call for every env, then each group of envs is sent its actions, so that groups
+        in worker processes step at the same time. -> (action, logp, value, next state), the step."""
+        out = [x.numpy() for x in self.act(self.obs, self.state)]
+        env_action = out[0] if self.low is None else np.clip(out[0], self.low, self.high)
+        for g, (lo, hi) in enumerate(self.envs.groups):
+            self.envs.send(g, env_action[lo:hi])
+        return out, VecStep.concat([self.envs.receive(g) for g in range(len(self.envs.groups))])
 
     def collect(self, steps: int, one_episode_each: bool = False, budget: int | None = None) -> Rollout:
         """``steps`` vector steps; with ``one_episode_each`` envs whose first episode ended stop
@@ -50,20 +59,17 @@ class Runner:
                 live = live & (np.cumsum(live) <= budget - counted)
             if not live.any():
                 break
-            action, logp, value, next_state = self.act(self.obs, self.state)
-            action, next_state = action.numpy(), next_state.numpy()
-            env_action = action if self.low is None else np.clip(action, self.low, self.high)
-            obs, reward, term, trunc, info = self.envs.step(env_action)
+            (action, logp, value, next_state), stepped = self.act_and_step()
+            term, trunc = stepped.terminated, stepped.truncated
             done = term | trunc
             final_value = np.zeros(self.n, np.float32)
             if done.any():
-                final = info["final_info"]
-                ended = final["_episode"]
-                stats = final["episode"]
-                episodes += [(float(r), int(n)) for r, n in zip(stats["r"][ended & live], stats["l"][ended & live])]
+                ended = done & live
+                returns, lengths = stepped.episode_return[ended], stepped.episode_length[ended]
+                episodes += [(float(r), int(n)) for r, n in zip(returns, lengths)]
                 if trunc.any() and self.policy.has_critic:
-                    final_obs = np.stack([o if t else np.zeros_like(obs[0]) for o, t in zip(info["final_obs"], trunc)])
-                    final_value = self.value(self.obs_norm(final_obs), next_state).numpy()
+                    final_value = self.value(self.obs_norm(stepped.final_obs), next_state).numpy()
+                    final_value = np.where(trunc, final_value, np.float32(0))
                 next_state[done] = 0.0
             for k, v in zip(
                 keys,
@@ -71,9 +77,9 @@ class Runner:
                     self.obs,
                     self.state,
                     action,
-                    logp.numpy(),
-                    value.numpy(),
-                    self.reward_scaler(reward, done),
+                    logp,
+                    value,
+                    self.reward_scaler(stepped.reward, done),
                     term,
                     trunc,
                     final_value,
@@ -83,7 +89,7 @@ class Runner:
                 buf[k].append(v)
             counted += int(live.sum())
             live = live & ~done if one_episode_each else live
-            self.obs, self.state = self.obs_norm(obs, update=True), next_state
+            self.obs, self.state = self.obs_norm(stepped.obs, update=True), next_state
         last_value = (
             self.value(self.obs, self.state).numpy() if self.policy.has_critic else np.zeros(self.n, np.float32)
         )

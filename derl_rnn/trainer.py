@@ -20,7 +20,8 @@ from derl_rnn import checkpoint
 from derl_rnn.algs.ppo import PPO
 from derl_rnn.algs.reinforce import Reinforce
 from derl_rnn.config import TrainConfig
-from derl_rnn.envs import ObsNormalizer, RewardScaler, make_vec_env, parse_mask
+from derl_rnn.env_groups import make_env_groups
+from derl_rnn.envs import ObsNormalizer, RewardScaler, parse_mask
 from derl_rnn.files import remove_temporaries, replace_atomically
 from derl_rnn.logger import Logger, discard_logs
 from derl_rnn.policy import build_policy
@@ -37,9 +38,10 @@ class Trainer:
     def __init__(self, cfg: TrainConfig, run_dir: str, resume: bool = False):
         self.cfg, self.run_dir = cfg, run_dir
         keras.utils.set_random_seed(cfg.seed)
-        self.envs = make_vec_env(
+        self.envs = make_env_groups(
             cfg.env,
             cfg.num_envs,
+            cfg.env_workers,
             cfg.asynchronous,
             mask_obs=parse_mask(cfg.mask_obs),
             reward=cfg.reward,

@@ -1,12 +1,14 @@
 """Env steps per second: raw vector env, rollout with the policy, end-to-end training.
 
-All three numbers for one (policy, num_envs) come from the same vector env in one
-process, so the ratios rollout/raw and training/raw are what to compare across
-machines. Each figure is the median over ``--repeats`` timings, after a first update
+For each env count the raw rate is a gymnasium ``SyncVectorEnv`` stepped with random
+actions in this process; the rollout and training rates of each (policy, ``--env-workers``)
+are measured right after it, so the ratios rollout/raw and training/raw are what to compare
+across machines. Each figure is the median over ``--repeats`` timings, after a first update
 whose time (mostly compiling) is printed on its own.
 
     python experiments/benchmark_throughput.py                 # MLP and GRU, 1/8/16 envs
     python experiments/benchmark_throughput.py --policies ltc --envs 16
+    python experiments/benchmark_throughput.py --envs 8,16 --workers 0,1,2
     python experiments/benchmark_throughput.py --policies gru,ltc --envs 16 --extra "--seq-len 8"
 """
 
@@ -19,6 +21,7 @@ import tempfile
 import time
 
 from derl_rnn.cli import parse_config
+from derl_rnn.envs import make_vec_env
 from derl_rnn.trainer import Trainer
 
 
@@ -31,19 +34,29 @@ def median_rate(fn, steps: int, repeats: int) -> float:
     return steps / statistics.median(times)
 
 
-def measure(policy: str, num_envs: int, env: str, repeats: int, extra: list[str]) -> dict[str, float]:
+def raw_rate(env: str, num_envs: int, repeats: int) -> float:
+    envs = make_vec_env(env, num_envs)
+    envs.reset(seed=0)
+    actions = [envs.action_space.sample() for _ in range(64)]
+    steps_per_env = 2048 // num_envs
+
+    def raw():
+        for i in range(steps_per_env):
+            envs.step(actions[i % 64])
+
+    rate = median_rate(raw, steps_per_env * num_envs, repeats)
+    envs.close()
+    return rate
+
+
+def measure(policy: str, num_envs: int, workers: int, env: str, repeats: int, extra: list[str]) -> dict[str, float]:
     steps_per_env = 2048 // num_envs  # same 2048-step rollout as the default PPO settings
-    cfg = parse_config(["--policy", policy, "--num-envs", str(num_envs), "--env", env, *extra])[0]
-    cfg = dataclasses.replace(cfg, steps_per_env=steps_per_env)
+    flags = ["--policy", policy, "--num-envs", str(num_envs), "--env-workers", str(workers), "--env", env, *extra]
+    cfg = dataclasses.replace(parse_config(flags)[0], steps_per_env=steps_per_env)
     with tempfile.TemporaryDirectory() as run_dir:
         trainer = Trainer(cfg, run_dir)
-        envs, runner = trainer.envs, trainer.runner
+        runner = trainer.runner
         runner.reset(seed=0)
-        actions = [envs.action_space.sample() for _ in range(64)]
-
-        def raw():
-            for i in range(steps_per_env):
-                envs.step(actions[i % 64])
 
         def train():
             trainer.iterate()
@@ -55,12 +68,13 @@ def measure(policy: str, num_envs: int, env: str, repeats: int, extra: list[str]
         rollout = lambda: runner.collect(steps_per_env)
         n = steps_per_env * num_envs
         out = {
-            "raw": median_rate(raw, n, repeats),
             "rollout": median_rate(rollout, n, repeats),
             "train": median_rate(train, n, repeats),
             "first": first,
         }
-        envs.close()
+        out["update_s"] = n / out["train"] - n / out["rollout"]  # per update: training time less the rollout's
+        out["rollout_s"] = n / out["rollout"]
+        trainer.envs.close()
     return out
 
 
@@ -68,22 +82,26 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--policies", default="mlp,gru")
     p.add_argument("--envs", default="1,8,16", help="vector env sizes")
+    p.add_argument("--workers", default="0", help="--env-workers values (0: the envs in this process)")
     p.add_argument("--env", default="InvertedPendulum-v5")
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--extra", default="", help="more derl_rnn.run flags, e.g. '--solver euler'")
     a = p.parse_args()
     print(
-        f"{'policy':8}{'envs':>5}{'raw/s':>10}{'rollout/s':>11}{'train/s':>10}{'rollout/raw':>13}"
-        f"{'train/raw':>11}{'first update s':>16}"
+        f"{'policy':8}{'envs':>5}{'workers':>8}{'raw/s':>10}{'rollout/s':>11}{'train/s':>10}{'rollout/raw':>13}"
+        f"{'train/raw':>11}{'first update s':>16}{'rollout s':>11}{'update s':>10}"
     )
     for policy in a.policies.split(","):
         for n in map(int, a.envs.split(",")):
-            r = measure(policy, n, a.env, a.repeats, a.extra.split())
-            print(
-                f"{policy:8}{n:>5}{r['raw']:>10,.0f}{r['rollout']:>11,.0f}{r['train']:>10,.0f}"
-                f"{r['rollout'] / r['raw']:>13.2f}{r['train'] / r['raw']:>11.2f}{r['first']:>16.1f}",
-                flush=True,
-            )
+            raw = raw_rate(a.env, n, a.repeats)
+            for workers in (w for w in map(int, a.workers.split(",")) if w <= n):
+                r = measure(policy, n, workers, a.env, a.repeats, a.extra.split())
+                print(
+                    f"{policy:8}{n:>5}{workers:>8}{raw:>10,.0f}{r['rollout']:>11,.0f}{r['train']:>10,.0f}"
+                    f"{r['rollout'] / raw:>13.2f}{r['train'] / raw:>11.2f}{r['first']:>16.1f}"
+                    f"{r['rollout_s']:>11.3f}{r['update_s']:>10.3f}",
+                    flush=True,
+                )
 
 
 if __name__ == "__main__":

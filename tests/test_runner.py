@@ -1,7 +1,10 @@
 """The runner: inner states reset at episode starts, truncation bootstrap values, episode stats."""
 
+import dataclasses
+
 import numpy as np
 import pytest
+from numpy.testing import assert_equal
 
 import tests.toy_envs  # noqa: F401  (registers the toy envs)
 from tests.helpers import assert_sequences_replay_the_rollout, trainer
@@ -71,6 +74,32 @@ def test_masked_observation_entries_are_zero_and_async_envs_agree():
     assert (rollouts[0].obs[..., 0] == 0).all() and (rollouts[0].obs[..., 1] == 1).all()
     for k in ("obs", "reward", "terminated"):
         np.testing.assert_array_equal(getattr(rollouts[0], k), getattr(rollouts[1], k))
+
+
+@pytest.mark.parametrize("env", ["InvertedPendulum-v5", "tests.toy_envs:CountdownTrunc-v0"])
+def test_env_workers_collect_the_same_rollout_bit_for_bit(env):
+    """Groups of 2 and 1 envs in worker processes: the same observations, actions, episode ends,
+    truncation values and episode statistics as the envs in this process."""
+    rollouts = []
+    for workers in ("0", "2"):
+        t = trainer("--env", env, "--policy", "gru", "--units", "8", "--num-envs", "3", "--env-workers", workers)
+        t.runner.reset(seed=0)
+        rollouts.append([t.runner.collect(25), t.runner.collect(25)])
+        t.envs.close()
+    assert sum(ro.done.sum() for ro in rollouts[0]) >= 3  # episodes end, and the envs reset, on the way
+    for here, there in zip(*rollouts):
+        for field in dataclasses.fields(here):
+            assert_equal(getattr(here, field.name), getattr(there, field.name))
+
+
+def test_a_dead_env_worker_is_an_error_that_names_it():
+    t = trainer("--policy", "mlp", "--num-envs", "2", "--env-workers", "2")
+    t.runner.reset(seed=0)
+    t.envs.workers[1].kill()
+    with pytest.raises(ChildProcessError, match="env worker 1 of 2 died"):
+        t.runner.collect(3)
+    t.envs.close()
+    assert all(w.poll() is not None for w in t.envs.workers)  # none left behind
 
 
 def test_report_reward_trains_on_1_minus_q_u2_but_logs_the_envs_own_return():

@@ -1,0 +1,208 @@
+"""The runner's envs as groups it steps one at a time: in this process, or each group in a worker.
+
+A vector step of N envs is the policy's act call and then the envs' step, and the two
+depend on each other: the act needs the envs' observations, the envs need its actions.
+So on one process they take turns on one core. With ``--env-workers K`` the envs are
+split into K contiguous groups, each a gymnasium ``SyncVectorEnv`` in a worker process of
+its own, and the runner acts on group g + 1 while group g's envs step: acting and
+simulating overlap on two cores. Nothing the policy sees changes: the same envs with the
+same seeds, and the runner still acts on every env's newest observation (no lag).
+
+Without workers the envs are one group in this process (gymnasium's ``SyncVectorEnv``, or
+its ``AsyncVectorEnv`` with ``--asynchronous``), stepped as soon as its actions are sent.
+Either way a step comes back as a ``VecStep``: the episode statistics and final
+observations that gymnasium returns in its info dict, as plain arrays.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from multiprocessing.connection import Connection
+from typing import Any, NamedTuple
+
+import gymnasium as gym
+import numpy as np
+
+from derl_rnn.envs import make_env, make_vec_env
+
+# A process that blocks on its socket for longer than a few tenths of a millisecond is slow to
+# wake on this kind of virtual machine, slower than the env step it waits for; so each side
+# polls for up to this long first, where every process has a core of its own.
+SPIN_S = 0.002
+
+
+class VecStep(NamedTuple):
+    """What ``n`` envs return for one step of theirs."""
+
+    obs: np.ndarray  # (n, D) next observations: a new episode's first where one ended
+    reward: np.ndarray  # (n,) the env's reward (the training reward, with --reward)
+    terminated: np.ndarray  # (n,) bool
+    truncated: np.ndarray  # (n,) bool
+    episode_return: np.ndarray  # (n,) the env's own return of an episode that ended here, else 0
+    episode_length: np.ndarray  # (n,) its length, else 0
+    final_obs: np.ndarray  # (n, D) the last observation of an episode that ended here, else zeros
+
+    @classmethod
+    def from_gymnasium(cls, obs, reward, terminated, truncated, info: dict) -> VecStep:
+        """A SAME_STEP-autoreset vector env's step: its episode statistics come from the
+        ``RecordEpisodeStatistics`` that ``make_env`` wraps innermost."""
+        n = len(obs)
+        ret, length, final_obs = np.zeros(n), np.zeros(n, np.int64), np.zeros_like(obs)
+        if "final_info" in info:
+            ended = info["final_info"]["_episode"]
+            ret[ended] = info["final_info"]["episode"]["r"][ended]
+            length[ended] = info["final_info"]["episode"]["l"][ended]
+            final_obs[ended] = np.stack(info["final_obs"][ended])
+        return cls(obs, reward, terminated, truncated, ret, length, final_obs)
+
+    @classmethod
+    def concat(cls, parts: list[VecStep]) -> VecStep:
+        return parts[0] if len(parts) == 1 else cls(*(np.concatenate(f) for f in zip(*parts)))
+
+
+class LocalEnvs:
+    """All envs as one group in this process."""
+
+    def __init__(self, envs: gym.vector.VectorEnv):
+        self.envs, self.num_envs = envs, envs.num_envs
+        self.single_observation_space = envs.single_observation_space
+        self.single_action_space = envs.single_action_space
+        self.groups = [(0, self.num_envs)]
+
+    def reset(self, seed: int | None = None) -> np.ndarray:
+        return self.envs.reset(seed=seed)[0]
+
+    def send(self, group: int, actions: np.ndarray) -> None:
+        self._stepped = VecStep.from_gymnasium(*self.envs.step(actions))
+
+    def receive(self, group: int) -> VecStep:
+        return self._stepped
+
+    def close(self) -> None:
+        self.envs.close()
+
+
+def _spin(conn: Connection, seconds: float) -> None:
+    """Polls for a message for up to ``seconds`` before the caller blocks on it."""
+    deadline = time.perf_counter() + seconds
+    while not conn.poll() and time.perf_counter() < deadline:
+        pass
+
+
+def serve(fd: int) -> None:
+    """A worker's main: builds the group the parent describes on socket ``fd``, then steps it on
+    request until told to close or the parent is gone."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the trainer's: it needs its envs until it stops
+    conn = Connection(fd)
+    num_envs, spin, env_kwargs = conn.recv()
+    envs = make_vec_env(num_envs=num_envs, **env_kwargs)
+    try:
+        while True:
+            _spin(conn, spin)
+            command, arg = conn.recv()
+            if command == "close":
+                break
+            try:
+                out = VecStep.from_gymnasium(*envs.step(arg)) if command == "step" else envs.reset(seed=arg)[0]
+                conn.send((True, out))
+            except Exception as e:  # the parent raises it, naming the worker
+                conn.send((False, f"{type(e).__name__}: {e}"))
+    except EOFError:
+        pass
+    finally:
+        envs.close()
+
+
+class WorkerEnvs:
+    """The envs in ``workers`` contiguous groups, each stepped by a worker process.
+
+    A worker is a fresh interpreter that imports only gymnasium and this module (not
+    TensorFlow, not the caller's script, as multiprocessing's spawn would), in a session of
+    its own so that the terminal's Ctrl-C reaches only the trainer. It exits when its socket
+    closes, so a killed trainer leaves none behind."""
+
+    def __init__(self, num_envs: int, workers: int, **env_kwargs):
+        probe = make_env(**env_kwargs)  # a bad id or option fails here, as a ValueError, before any worker
+        self.single_observation_space, self.single_action_space = probe.observation_space, probe.action_space
+        probe.close()
+        self.num_envs = num_envs
+        self.groups = [(int(g[0]), int(g[-1]) + 1) for g in np.array_split(np.arange(num_envs), workers)]
+        # the worker imports derl_rnn from where this process did, installed or not
+        root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [root, os.environ.get("PYTHONPATH")]))}
+        self.spin = SPIN_S if workers < len(os.sched_getaffinity(0)) else 0.0  # else spinning takes turns
+        self.conns, self.workers = [], []
+        for lo, hi in self.groups:
+            mine, theirs = socket.socketpair()
+            code = f"from derl_rnn.env_groups import serve; serve({theirs.fileno()})"
+            worker = subprocess.Popen(
+                [sys.executable, "-c", code], pass_fds=[theirs.fileno()], env=env, start_new_session=True
+            )
+            theirs.close()
+            conn = Connection(mine.detach())
+            conn.send((hi - lo, self.spin, env_kwargs))
+            self.conns.append(conn)
+            self.workers.append(worker)
+
+    def reset(self, seed: int | None = None) -> np.ndarray:
+        """Env i gets seed + i, as in one gymnasium vector env."""
+        for conn, (lo, hi) in zip(self.conns, self.groups):
+            conn.send(("reset", None if seed is None else [seed + i for i in range(lo, hi)]))
+        return np.concatenate([self._answer(g) for g in range(len(self.groups))])
+
+    def send(self, group: int, actions: np.ndarray) -> None:
+        try:
+            self.conns[group].send(("step", actions))
+        except OSError:
+            raise self._died(group) from None
+
+    def receive(self, group: int) -> VecStep:
+        return self._answer(group)
+
+    def _answer(self, group: int) -> Any:
+        """The group's reply. Raises ChildProcessError (an OSError: the run stops at its last
+        checkpoint, as on a full disk) when the worker died or its envs raised."""
+        try:
+            _spin(self.conns[group], self.spin)
+            ok, out = self.conns[group].recv()
+        except (EOFError, OSError):
+            raise self._died(group) from None
+        if not ok:
+            raise ChildProcessError(f"env worker {group} of {len(self.groups)}: {out}")
+        return out
+
+    def _died(self, group: int) -> ChildProcessError:
+        try:
+            status = self.workers[group].wait(timeout=1)
+        except subprocess.TimeoutExpired:
+            status = "still running"
+        return ChildProcessError(f"env worker {group} of {len(self.groups)} died (exit status {status})")
+
+    def close(self) -> None:
+        for conn in self.conns:
+            try:
+                conn.send(("close", None))
+            except OSError:
+                pass
+            conn.close()
+        for worker in self.workers:
+            try:
+                worker.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                worker.kill()
+                worker.wait()
+
+
+def make_env_groups(
+    env_id: str, num_envs: int, workers: int = 0, asynchronous: bool = False, **env_kwargs
+) -> LocalEnvs | WorkerEnvs:
+    """``num_envs`` copies of ``make_env(env_id, **env_kwargs)``: in ``workers`` worker processes, or
+    (0) in this process."""
+    if workers:
+        return WorkerEnvs(num_envs, workers, env_id=env_id, **env_kwargs)
+    return LocalEnvs(make_vec_env(env_id, num_envs, asynchronous, **env_kwargs))
