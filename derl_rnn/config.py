@@ -154,6 +154,7 @@ class TrainConfig:
     units: int | None = option(None, "width (MLP: two layers of it)", low=1, kind=int)
     num_envs: int = option(16, "envs in the vector env", low=1)
     asynchronous: bool = option(False, "step each env in a subprocess of its own (gymnasium's AsyncVectorEnv)")
+    envpool: bool = option(False, "step the envs with EnvPool's C++ vector env (the envpool extra)")
     env_workers: int = option(
         0, "step the envs in N worker processes, N groups; the policy acts on one group while another steps", low=0
     )
@@ -205,6 +206,9 @@ class TrainConfig:
                 f"--env-workers {self.env_workers} is more than --num-envs {self.num_envs}; each worker steps at "
                 f"least one env: use 0 to {self.num_envs}"
             )
+        if self.envpool and (self.env_workers or self.asynchronous):
+            flag = f"--env-workers {self.env_workers}" if self.env_workers else "--asynchronous true"
+            raise ValueError(f"--envpool true steps the envs on EnvPool's own threads; leave out {flag}")
         if self.env_workers and self.asynchronous:
             raise ValueError(
                 f"--env-workers {self.env_workers} needs --asynchronous false (it steps the envs in its own workers)"

@@ -23,7 +23,7 @@ import subprocess
 import sys
 import time
 from multiprocessing.connection import Connection
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, Protocol
 
 import gymnasium as gym
 import numpy as np
@@ -63,6 +63,24 @@ class VecStep(NamedTuple):
     @classmethod
     def concat(cls, parts: list[VecStep]) -> VecStep:
         return parts[0] if len(parts) == 1 else cls(*(np.concatenate(f) for f in zip(*parts)))
+
+
+class EnvGroups(Protocol):
+    """What the runner needs of its envs: ``groups`` are (first, end) env indices, stepped by
+    ``send`` and collected by ``receive`` one group at a time."""
+
+    num_envs: int
+    groups: list[tuple[int, int]]
+    single_observation_space: gym.Space
+    single_action_space: gym.Space
+
+    def reset(self, seed: int | None = None) -> np.ndarray: ...
+
+    def send(self, group: int, actions: np.ndarray) -> None: ...
+
+    def receive(self, group: int) -> VecStep: ...
+
+    def close(self) -> None: ...
 
 
 class LocalEnvs:
@@ -199,10 +217,14 @@ class WorkerEnvs:
 
 
 def make_env_groups(
-    env_id: str, num_envs: int, workers: int = 0, asynchronous: bool = False, **env_kwargs
-) -> LocalEnvs | WorkerEnvs:
+    env_id: str, num_envs: int, workers: int = 0, asynchronous: bool = False, envpool: bool = False, **env_kwargs
+) -> EnvGroups:
     """``num_envs`` copies of ``make_env(env_id, **env_kwargs)``: in ``workers`` worker processes, or
-    (0) in this process."""
+    (0) in this process; or EnvPool's version of them."""
+    if envpool:
+        from derl_rnn.envpool_envs import EnvPoolEnvs
+
+        return EnvPoolEnvs(env_id, num_envs, **env_kwargs)
     if workers:
         return WorkerEnvs(num_envs, workers, env_id=env_id, **env_kwargs)
     return LocalEnvs(make_vec_env(env_id, num_envs, asynchronous, **env_kwargs))

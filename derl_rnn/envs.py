@@ -27,9 +27,24 @@ class CartpoleReportReward(gym.Wrapper):
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
-        u = np.asarray(action, dtype=np.float64)
-        reward = -2.0 if terminated else 1.0 - self.q * float(np.sum(u * u))
+        reward = float(report_reward(np.array([terminated]), np.asarray(action)[None], self.q)[0])
         return obs, reward, terminated, truncated, info
+
+
+def report_reward(terminated: np.ndarray, action: np.ndarray, q: float) -> np.ndarray:
+    """The report's reward for a batch: (n,) terminations, (n, ...) actions as the envs received them."""
+    u = np.asarray(action, dtype=np.float64).reshape(len(terminated), -1)
+    return np.where(terminated, -2.0, 1.0 - q * np.sum(u * u, axis=1))
+
+
+def observation_mask(dim: int, mask_obs: Sequence[int]) -> np.ndarray:
+    """(dim,) ones with zeros at ``mask_obs``: the observation times it is what the policy sees."""
+    bad = [i for i in mask_obs if not 0 <= i < dim]
+    if bad:
+        raise ValueError(f"--mask-obs index {bad[0]} is outside the observation (size {dim})")
+    keep = np.ones(dim, dtype=np.float32)
+    keep[list(mask_obs)] = 0.0
+    return keep
 
 
 def parse_mask(mask: str) -> list[int]:
@@ -60,12 +75,7 @@ def make_env(
     elif reward != "env":
         raise ValueError(f"unknown reward {reward!r}; choose from {', '.join(REWARDS)}")
     if mask_obs:
-        dim = env.observation_space.shape[0] if env.observation_space.shape else 0
-        bad = [i for i in mask_obs if not 0 <= i < dim]
-        if bad:
-            raise ValueError(f"--mask-obs index {bad[0]} is outside the observation (size {dim})")
-        keep = np.ones(dim, dtype=np.float32)
-        keep[list(mask_obs)] = 0.0
+        keep = observation_mask(env.observation_space.shape[0] if env.observation_space.shape else 0, mask_obs)
         env = gym.wrappers.TransformObservation(env, lambda o: o * keep, env.observation_space)
     return env
 

@@ -7,7 +7,7 @@ import numpy as np
 import tensorflow as tf
 
 from derl_rnn.data import Rollout
-from derl_rnn.env_groups import LocalEnvs, VecStep, WorkerEnvs
+from derl_rnn.env_groups import EnvGroups, VecStep
 from derl_rnn.envs import ObsNormalizer, RewardScaler
 from derl_rnn.policy import ActorCritic
 
@@ -17,7 +17,7 @@ class Runner:
 
     def __init__(
         self,
-        envs: LocalEnvs | WorkerEnvs,
+        envs: EnvGroups,
         policy: ActorCritic,
         obs_norm: ObsNormalizer,
         reward_scaler: RewardScaler,

@@ -43,6 +43,7 @@ class Trainer:
             cfg.num_envs,
             cfg.env_workers,
             cfg.asynchronous,
+            cfg.envpool,
             mask_obs=parse_mask(cfg.mask_obs),
             reward=cfg.reward,
             control_penalty=cfg.control_penalty,

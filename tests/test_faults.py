@@ -271,6 +271,8 @@ BAD_RUNS = [
     (["--units", "0"], "--units must be >= 1, got 0"),
     (["--env-workers", "17"], "--env-workers 17 is more than --num-envs 16"),
     (["--env-workers", "2", "--asynchronous", "true"], "--env-workers 2 needs --asynchronous false"),
+    (["--envpool", "true", "--env-workers", "2"], "leave out --env-workers 2"),
+    (["--envpool", "true", "--env", "tests.toy_envs:Countdown-v0"], "EnvPool"),
     (["--total-steps", "-5"], "--total-steps must be >= 1"),
     (["--total-steps", "1000"], "not a multiple of --num-envs 16"),
     (["--gamma", "2"], "--gamma must be <= 1, got 2"),

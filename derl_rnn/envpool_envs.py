@@ -1,0 +1,83 @@
+"""EnvPool's C++ vector envs as the runner's envs: ``--envpool true`` (the ``envpool`` extra).
+
+EnvPool steps its envs on C++ threads, without gymnasium's Python wrappers. Where it
+differs from the gymnasium envs that ``envs.make_env`` builds, this adapter makes it the same:
+
+- It resets an ended env on the *next* step, ignoring that step's action. Here an ended
+  env is reset at once (``reset(env_id)``), so every stored step is a real one and the final
+  observation is the ended episode's own, as with gymnasium's SAME_STEP autoreset.
+- It has no wrappers: the episode statistics, the cart-pole-report reward and the masked
+  observation entries are applied here, with the functions ``make_env`` uses.
+- It draws the random initial states with its own generator: a seed gives other episodes
+  than in gymnasium (the dynamics are the same; ``tests/test_envpool.py`` checks both).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from derl_rnn.env_groups import VecStep
+from derl_rnn.envs import make_env, observation_mask, report_reward
+
+
+class EnvPoolEnvs:
+    """``num_envs`` EnvPool envs of ``env_id`` as one group, stepped when its actions are sent."""
+
+    def __init__(
+        self,
+        env_id: str,
+        num_envs: int,
+        mask_obs: Sequence[int] = (),
+        reward: str = "env",
+        control_penalty: float = 0.2,
+        max_episode_steps: int | None = None,
+    ):
+        try:
+            import envpool
+        except ImportError:
+            raise ValueError('--envpool true needs EnvPool: pip install -e ".[envpool]"') from None
+        if env_id not in envpool.list_all_envs():
+            raise ValueError(f"EnvPool has no env {env_id!r}; use --envpool false, or one of envpool.list_all_envs()")
+        probe = make_env(env_id, mask_obs, reward, control_penalty)  # the spaces, and the checks, of gymnasium's env
+        self.single_observation_space, self.single_action_space = probe.observation_space, probe.action_space
+        self.max_episode_steps = max_episode_steps or probe.spec.max_episode_steps
+        probe.close()
+        self.make = envpool.make
+        self.env_id, self.num_envs, self.groups = env_id, num_envs, [(0, num_envs)]
+        self.keep = observation_mask(self.single_observation_space.shape[0], mask_obs)
+        self.q = control_penalty if reward == "cartpole-report" else None
+        self.pool = None
+
+    def reset(self, seed: int | None = None) -> np.ndarray:
+        """A seed makes a new pool (env i seeded with seed + i); None resets the envs where they are."""
+        if self.pool is None or seed is not None:
+            kwargs = {"max_episode_steps": self.max_episode_steps} if self.max_episode_steps else {}
+            self.pool = self.make(self.env_id, env_type="gymnasium", num_envs=self.num_envs, seed=seed or 0, **kwargs)
+        obs, _ = self.pool.reset()
+        self.episode_return, self.episode_length = np.zeros(self.num_envs), np.zeros(self.num_envs, np.int64)
+        return obs * self.keep
+
+    def send(self, group: int, actions: np.ndarray) -> None:
+        obs, env_reward, terminated, truncated, _ = self.pool.step(actions)
+        self.episode_return += env_reward
+        self.episode_length += 1
+        done = terminated | truncated
+        final_obs = np.zeros_like(obs)
+        ret, length = np.where(done, self.episode_return, 0.0), np.where(done, self.episode_length, 0)
+        if done.any():
+            ended = np.flatnonzero(done)
+            final_obs[ended] = obs[ended]
+            first, info = self.pool.reset(ended.astype(np.int32))
+            obs[info["env_id"]] = first
+            self.episode_return[ended], self.episode_length[ended] = 0.0, 0
+        reward = env_reward if self.q is None else report_reward(terminated, actions, self.q)
+        self._stepped = VecStep(obs * self.keep, reward, terminated, truncated, ret, length, final_obs * self.keep)
+
+    def receive(self, group: int) -> VecStep:
+        return self._stepped
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.close()
