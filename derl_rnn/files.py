@@ -64,9 +64,11 @@ def replace_atomically(path: str, mode: str = "w") -> Iterator[IO]:
         raise
 
 
-def remove_temporaries(folder: str) -> None:
-    """Remove what a SIGKILL left half-written (a kill cannot clean up after itself)."""
-    for name in os.listdir(folder):
-        if name.endswith(TEMP_SUFFIX):
-            with contextlib.suppress(OSError):
-                os.remove(os.path.join(folder, name))
+def remove_temporaries(*folders: str) -> None:
+    """Remove what a SIGKILL left half-written in ``folders`` (a kill cannot clean up after itself);
+    a folder that does not exist has nothing to remove."""
+    for folder in filter(os.path.isdir, folders):
+        for name in os.listdir(folder):
+            if name.endswith(TEMP_SUFFIX):
+                with contextlib.suppress(OSError):
+                    os.remove(os.path.join(folder, name))

@@ -114,8 +114,7 @@ class Trainer:
         cfg = self.cfg
         os.makedirs(self.run_dir, exist_ok=True)
         history = os.path.join(self.run_dir, checkpoint.HISTORY)
-        for folder in (self.run_dir, history) if os.path.isdir(history) else (self.run_dir,):
-            remove_temporaries(folder)
+        remove_temporaries(self.run_dir, history)
         if not self.resumed:  # what a run stopped before its first checkpoint left
             discard_logs(self.run_dir)
             shutil.rmtree(history, ignore_errors=True)
