@@ -20,6 +20,8 @@ import statistics
 import tempfile
 import time
 
+import numpy as np
+
 from derl_rnn.cli import parse_config
 from derl_rnn.envs import make_vec_env
 from derl_rnn.trainer import Trainer
@@ -34,10 +36,17 @@ def median_rate(fn, steps: int, repeats: int) -> float:
     return steps / statistics.median(times)
 
 
-def raw_rate(env: str, num_envs: int, repeats: int) -> float:
-    envs = make_vec_env(env, num_envs)
-    envs.reset(seed=0)
-    actions = [envs.action_space.sample() for _ in range(64)]
+def raw_rate(env: str, num_envs: int, repeats: int, envpool: bool = False) -> float:
+    """Random actions straight into gymnasium's SyncVectorEnv, or into EnvPool's own pool."""
+    if envpool:
+        import envpool as ep
+
+        envs = ep.make(env, env_type="gymnasium", num_envs=num_envs, seed=0)
+    else:
+        envs = make_vec_env(env, num_envs)
+    envs.reset()
+    single = getattr(envs, "single_action_space", envs.action_space)  # EnvPool's action_space is one env's
+    actions = [np.stack([single.sample() for _ in range(num_envs)]) for _ in range(64)]
     steps_per_env = 2048 // num_envs
 
     def raw():
@@ -49,9 +58,10 @@ def raw_rate(env: str, num_envs: int, repeats: int) -> float:
     return rate
 
 
-def measure(policy: str, num_envs: int, workers: int, env: str, repeats: int, extra: list[str]) -> dict[str, float]:
+def measure(policy: str, num_envs: int, envs: str, env: str, repeats: int, extra: list[str]) -> dict[str, float]:
     steps_per_env = 2048 // num_envs  # same 2048-step rollout as the default PPO settings
-    flags = ["--policy", policy, "--num-envs", str(num_envs), "--env-workers", str(workers), "--env", env, *extra]
+    where = ["--envpool", "true"] if envs == "envpool" else ["--env-workers", envs]
+    flags = ["--policy", policy, "--num-envs", str(num_envs), *where, "--env", env, *extra]
     cfg = dataclasses.replace(parse_config(flags)[0], steps_per_env=steps_per_env)
     with tempfile.TemporaryDirectory() as run_dir:
         trainer = Trainer(cfg, run_dir)
@@ -82,7 +92,9 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--policies", default="mlp,gru")
     p.add_argument("--envs", default="1,8,16", help="vector env sizes")
-    p.add_argument("--workers", default="0", help="--env-workers values (0: the envs in this process)")
+    p.add_argument(
+        "--workers", default="0", help="--env-workers values (0: the envs in this process), or envpool (--envpool true)"
+    )
     p.add_argument("--env", default="InvertedPendulum-v5")
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--extra", default="", help="more derl_rnn.run flags, e.g. '--solver euler'")
@@ -93,8 +105,12 @@ def main() -> None:
     )
     for policy in a.policies.split(","):
         for n in map(int, a.envs.split(",")):
-            raw = raw_rate(a.env, n, a.repeats)
-            for workers in (w for w in map(int, a.workers.split(",")) if w <= n):
+            setups = [w for w in a.workers.split(",") if w == "envpool" or int(w) <= n]
+            raws = {"gymnasium": raw_rate(a.env, n, a.repeats)}
+            if "envpool" in setups:
+                raws["envpool"] = raw_rate(a.env, n, a.repeats, envpool=True)
+            for workers in setups:
+                raw = raws["envpool" if workers == "envpool" else "gymnasium"]  # each backend against its own
                 r = measure(policy, n, workers, a.env, a.repeats, a.extra.split())
                 print(
                     f"{policy:8}{n:>5}{workers:>8}{raw:>10,.0f}{r['rollout']:>11,.0f}{r['train']:>10,.0f}"
