@@ -3,7 +3,9 @@
 1. Times one small study, ``every_cell.py --tiny`` over ``--kinds`` (one 256-step run per
    kind, so each run is mostly its start: imports, env, compiling), once per entry of
    ``--setups`` (``local:1`` = the local pool with one worker, ``ray:2`` = Ray with two), each in
-   a fresh root. Ray's cost per trial is (Ray's wall - the local pool's) / runs at equal workers.
+   a fresh root. On Ray, whose trials run as many at once as CPUs allow, ``ray:W`` asks
+   ``--cpus-per-trial`` = cores / W so that W run at once. Ray's cost per trial is (Ray's wall -
+   the local pool's) / runs at equal workers, Ray's start included.
 2. Reads the runs of a finished study (``--study``, e.g. the every_cell root: each run's
    ``progress.csv`` ends with its wall time), scales it to ``--seeds`` seeds, and gives the wall
    time on 1, 8 and 64 machines of ``--cores`` cores, one trial per core: at least the total
@@ -30,7 +32,9 @@ def time_study(backend: str, workers: int, kinds: str, address: str) -> float:
     with tempfile.TemporaryDirectory() as root:
         cmd = [sys.executable, os.path.join(HERE, "every_cell.py"), "--tiny", "--tasks", "cartpole", "--kinds", kinds]
         cmd += ["--root", root, "--backend", backend, "--workers", str(workers)]
-        cmd += ["--address", address] if backend == "ray" and address else []
+        if backend == "ray":
+            cmd += ["--cpus-per-trial", str(max(1, len(os.sched_getaffinity(0)) // workers))]
+            cmd += ["--address", address] if address else []
         start = time.perf_counter()
         subprocess.run(cmd, check=True, capture_output=True)
         return time.perf_counter() - start
@@ -68,7 +72,7 @@ def main() -> None:
         w: (walls[("ray", w)] - walls[("local", w)]) / runs for b, w in walls if b == "ray" and ("local", w) in walls
     }
     for w, per_run in overhead.items():
-        print(f"Ray's cost per trial at {w} worker(s): {per_run:+.1f} s (including starting Ray once)")
+        print(f"Ray's cost per trial at {w} at once: {per_run:+.1f} s (starting Ray included)")
     if not a.study:
         return
     times = run_times(a.study)
