@@ -103,8 +103,8 @@ def parse_config(argv: list[str], prog: str = "python -m derl_rnn.run") -> tuple
 
 
 def _parse_resume(argv: list[str], prog: str, run_dir: str) -> tuple[TrainConfig, set[str], str]:
-    """``--resume RUN_DIR``: the saved config, with a new ``--total-steps`` if given; any other
-    setting given must equal the saved one (a run cannot change what it is halfway)."""
+    """``--resume RUN_DIR``: the saved config, with new values of its ``RESUME_MAY_CHANGE`` settings
+    if given; any other setting given must equal the saved one (a run cannot change what it is halfway)."""
     from derl_rnn.checkpoint import CONFIG, is_run, is_started, read_config, read_info
 
     error = Parser(prog=prog).error
@@ -118,16 +118,18 @@ def _parse_resume(argv: list[str], prog: str, run_dir: str) -> tuple[TrainConfig
     given = set(vars(args))
     if "alg" in given and args.alg != saved.alg:
         error(f"--alg {args.alg} cannot change when resuming; {run_dir!r} is a {saved.alg} run")
+    may_change = saved.RESUME_MAY_CHANGE
     changed = [
         field.name
         for field, is_ode in config_fields(type(saved))
-        if field.name in given - {"total_steps"}
+        if field.name in given - set(may_change)
         and getattr(args, field.name) != getattr(saved.ode if is_ode else saved, field.name)
     ]
     if changed:
-        error(f"--{changed[0].replace('_', '-')} cannot change when resuming; only --total-steps can")
+        allowed = ", ".join("--" + name.replace("_", "-") for name in may_change)
+        error(f"--{changed[0].replace('_', '-')} cannot change when resuming; only {allowed} can")
     try:
-        cfg = dataclasses.replace(saved, total_steps=getattr(args, "total_steps", saved.total_steps))
+        cfg = dataclasses.replace(saved, **{name: getattr(args, name) for name in may_change if name in given})
         step = read_info(run_dir)["step"] if is_run(run_dir) else 0
     except ValueError as e:
         error(str(e))

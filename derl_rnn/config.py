@@ -146,6 +146,9 @@ class TrainConfig:
 
     alg: ClassVar[str]
     needs_critic: ClassVar[bool] = True
+    # what a resumed run may change: how long it trains, and where its envs step (worker processes and
+    # gymnasium's AsyncVectorEnv give the same steps as the envs in the trainer's process)
+    RESUME_MAY_CHANGE: ClassVar[tuple[str, ...]] = ("total_steps", "env_workers", "asynchronous")
     POLICY_DEFAULTS: ClassVar[dict[str, dict[str, Any]]] = {"*": {"units": 64, "lr": 3e-4}}
 
     env: str = env_field("InvertedPendulum-v5")

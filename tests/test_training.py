@@ -1,6 +1,7 @@
 """End to end: seeded determinism, checkpoint round trips, resume after SIGKILL, and runs that learn."""
 
 import csv
+import json
 import os
 import signal
 import subprocess
@@ -90,8 +91,9 @@ def test_resume_can_extend_total_steps_but_not_change_other_flags(tmp_path, caps
     with pytest.raises(SystemExit) as stop:
         main(["--resume", str(tmp_path / "r"), "--lr", "0.1"])
     assert stop.value.code == 2 and "--lr cannot change when resuming" in capsys.readouterr().err
-    assert main(["--resume", str(tmp_path / "r"), "--total-steps", "256"]) == 0
+    assert main(["--resume", str(tmp_path / "r"), "--total-steps", "256", "--env-workers", "2"]) == 0
     assert [int(r["step"]) for r in rows(tmp_path / "r")] == [64, 128, 192, 256]
+    assert json.load(open(tmp_path / "r" / "config.json"))["env_workers"] == 2  # where its envs now step
 
 
 def test_ppo_learns_cartpole_on_a_small_budget(tmp_path):
