@@ -159,7 +159,10 @@ class TrainConfig:
     asynchronous: bool = option(False, "step each env in a subprocess of its own (gymnasium's AsyncVectorEnv)")
     envpool: bool = option(False, "step the envs with EnvPool's C++ vector env (the envpool extra)")
     env_workers: int = option(
-        0, "step the envs in N worker processes, N groups; the policy acts on one group while another steps", low=0
+        0,
+        "step the envs in N worker processes, N groups stepping at once after one act call for all; "
+        "keep N below the free cores (0 = in this process)",
+        low=0,
     )
     total_steps: int = option(150_000, "env steps to train for", low=1)
     steps_per_env: int = option(128, "rollout length per env and update", low=1)

@@ -22,9 +22,12 @@ import time
 
 import numpy as np
 
-from derl_rnn.cli import parse_config
-from derl_rnn.envs import make_vec_env
-from derl_rnn.trainer import Trainer
+from derl_rnn.quiet import import_tensorflow
+
+import_tensorflow()  # before the imports below load it, so without TensorFlow's C++ start-up lines
+from derl_rnn.cli import parse_config  # noqa: E402
+from derl_rnn.envs import make_vec_env  # noqa: E402
+from derl_rnn.trainer import Trainer  # noqa: E402
 
 
 def median_rate(fn, steps: int, repeats: int) -> float:
