@@ -1,12 +1,14 @@
-"""The runner's envs as groups it steps one at a time: in this process, or each group in a worker.
+"""The runner's envs as groups it sends actions to: in this process, or each group in a worker.
 
 A vector step of N envs is the policy's act call and then the envs' step, and the two
 depend on each other: the act needs the envs' observations, the envs need its actions.
-So on one process they take turns on one core. With ``--env-workers K`` the envs are
-split into K contiguous groups, each a gymnasium ``SyncVectorEnv`` in a worker process of
-its own, and the runner acts on group g + 1 while group g's envs step: acting and
-simulating overlap on two cores. Nothing the policy sees changes: the same envs with the
-same seeds, and the runner still acts on every env's newest observation (no lag).
+With ``--env-workers K`` the envs are split into K contiguous groups, each a gymnasium
+``SyncVectorEnv`` in a worker process of its own. The runner still makes one act call for
+all envs, then sends each group its actions, and the groups step at the same time on other
+cores, away from TensorFlow's. Nothing the policy sees changes: the same envs with the same
+seeds and the same actions, so the rollout is bit-for-bit the in-process one. (Not one act
+call per group, to act on one group while another steps: each call costs more than stepping
+its envs, and XLA's floats change with the batch size.)
 
 Without workers the envs are one group in this process (gymnasium's ``SyncVectorEnv``, or
 its ``AsyncVectorEnv`` with ``--asynchronous``), stepped as soon as its actions are sent.
