@@ -1,10 +1,11 @@
 """Env steps per second: raw vector env, rollout with the policy, end-to-end training.
 
-For each env count the raw rate is a gymnasium ``SyncVectorEnv`` stepped with random
-actions in this process; the rollout and training rates of each (policy, ``--env-workers``)
-are measured right after it, so the ratios rollout/raw and training/raw are what to compare
-across machines. Each figure is the median over ``--repeats`` timings, after a first update
-whose time (mostly compiling) is printed on its own.
+Each row's raw rate is its simulator stepped with random actions in this process: gymnasium's
+``SyncVectorEnv``, or EnvPool's own pool for the ``envpool`` rows. The rollout and training
+rates of that (policy, envs, ``--workers`` entry) are measured right after it, so the ratios
+rollout/raw and training/raw are what to compare across machines. Each figure is the median
+over ``--repeats`` timings, after a first update whose time (mostly compiling) is printed on
+its own.
 
     python experiments/benchmark_throughput.py                 # MLP and GRU, 1/8/16 envs
     python experiments/benchmark_throughput.py --policies ltc --envs 16
@@ -61,9 +62,10 @@ def raw_rate(env: str, num_envs: int, repeats: int, envpool: bool = False) -> fl
     return rate
 
 
-def measure(policy: str, num_envs: int, envs: str, env: str, repeats: int, extra: list[str]) -> dict[str, float]:
+def measure(policy: str, num_envs: int, setup: str, env: str, repeats: int, extra: list[str]) -> dict[str, float]:
+    """``setup``: a number of env workers, or envpool."""
     steps_per_env = 2048 // num_envs  # same 2048-step rollout as the default PPO settings
-    where = ["--envpool", "true"] if envs == "envpool" else ["--env-workers", envs]
+    where = ["--envpool", "true"] if setup == "envpool" else ["--env-workers", setup]
     flags = ["--policy", policy, "--num-envs", str(num_envs), *where, "--env", env, *extra]
     cfg = dataclasses.replace(parse_config(flags)[0], steps_per_env=steps_per_env)
     with tempfile.TemporaryDirectory() as run_dir:
@@ -85,8 +87,8 @@ def measure(policy: str, num_envs: int, envs: str, env: str, repeats: int, extra
             "train": median_rate(train, n, repeats),
             "first": first,
         }
-        out["update_s"] = n / out["train"] - n / out["rollout"]  # per update: training time less the rollout's
         out["rollout_s"] = n / out["rollout"]
+        out["update_s"] = n / out["train"] - out["rollout_s"]  # per update: training time less the rollout's
         trainer.envs.close()
     return out
 
@@ -108,12 +110,8 @@ def main() -> None:
     )
     for policy in a.policies.split(","):
         for n in map(int, a.envs.split(",")):
-            setups = [w for w in a.workers.split(",") if w == "envpool" or int(w) <= n]
-            raws = {"gymnasium": raw_rate(a.env, n, a.repeats)}
-            if "envpool" in setups:
-                raws["envpool"] = raw_rate(a.env, n, a.repeats, envpool=True)
-            for workers in setups:
-                raw = raws["envpool" if workers == "envpool" else "gymnasium"]  # each backend against its own
+            for workers in (w for w in a.workers.split(",") if w == "envpool" or int(w) <= n):
+                raw = raw_rate(a.env, n, a.repeats, envpool=workers == "envpool")  # each against its own simulator
                 r = measure(policy, n, workers, a.env, a.repeats, a.extra.split())
                 print(
                     f"{policy:8}{n:>5}{workers:>8}{raw:>10,.0f}{r['rollout']:>11,.0f}{r['train']:>10,.0f}"
