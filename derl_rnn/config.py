@@ -277,7 +277,7 @@ class PPOConfig(TrainConfig):
 @dataclasses.dataclass(frozen=True)
 class ReinforceConfig(TrainConfig):
     """Masked REINFORCE with the blog's settings: Acrobot, GRU 16, sequences of 10, one episode per
-    update, RMSProp 0.01 decayed x0.9 every 1000 updates."""
+    update, RMSProp 0.01 decayed x0.9 every 1000 updates; a ``--critic`` adds a learned baseline."""
 
     alg: ClassVar[str] = "reinforce"
     needs_critic: ClassVar[bool] = False
@@ -297,6 +297,13 @@ class ReinforceConfig(TrainConfig):
     gamma: float = option(1.0, "discount factor of the returns", low=0, high=1)
     ent_coef: float = option(0.01, "entropy bonus coefficient", low=0)
     clip_norm: float = option(5.0, "per-tensor gradient clip-by-norm", low=0, low_open=True)
+    vf_coef: float = option(0.5, "value-loss coefficient of the learned baseline (with a --critic)", low=0)
+
+    def unused_settings(self) -> dict[str, str]:
+        unused = super().unused_settings()
+        if self.critic == "none":
+            unused["vf_coef"] = "it weighs the learned baseline's loss, and --critic is none"
+        return unused
 
 
 CONFIGS: dict[str, type[TrainConfig]] = {c.alg: c for c in (PPOConfig, ReinforceConfig)}

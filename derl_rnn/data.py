@@ -60,8 +60,8 @@ class SequenceBatch:
     state0: Any  # (S, H) the stored inner state at each sequence's first step
     ret: Any  # (S, L) return targets
     logp: Any | None = None  # (S, L) log-prob at collection (PPO)
-    value: Any | None = None  # (S, L) value at collection (PPO)
-    adv: Any | None = None  # (S, L) advantages (PPO)
+    value: Any | None = None  # (S, L) value at collection (PPO; REINFORCE with a critic)
+    adv: Any | None = None  # (S, L) what weighs each step's log-prob: advantages, standardised returns
 
     def __len__(self) -> int:
         return len(self.mask)

@@ -1,4 +1,4 @@
-"""PPO and REINFORCE losses on a tiny padded batch, against numpy by hand."""
+"""PPO and REINFORCE losses on a tiny padded batch, and REINFORCE's targets, against numpy by hand."""
 
 import numpy as np
 import tensorflow as tf
@@ -57,12 +57,49 @@ def test_ppo_loss_matches_hand_computation_and_ignores_padding():
 
 def test_reinforce_loss_matches_hand_computation():
     logp = np.array([[-1.0, -0.5, 7.0], [-2.0, 7.0, 7.0]])
-    ret = np.array([[1.0, -1.0, 50.0], [0.5, 50.0, 50.0]])
+    adv = np.array([[1.0, -1.0, 50.0], [0.5, 50.0, 50.0]])
+    ret = np.array([[-3.0, -2.0, 50.0], [-1.0, 50.0, 50.0]])
+    values = np.array([[-2.0, -2.5, 9.0], [0.0, 9.0, 9.0]])
     ent = np.array([[0.3, 0.1, 9.0], [0.2, 9.0, 9.0]])
-    loss, stats = reinforce_loss(tf.constant(logp, tf.float32), tf.constant(ent, tf.float32), batch(ret=ret), 0.01)
-    pg = -(logp[REAL] * ret[REAL]).mean()
+    t = lambda a: tf.constant(a, tf.float32)  # noqa: E731
+    loss, stats = reinforce_loss(t(logp), t(ent), None, batch(adv=adv, ret=ret), 0.01)
+    pg = -(logp[REAL] * adv[REAL]).mean()
     np.testing.assert_allclose(float(stats["policy_loss"]), pg, rtol=1e-6)
     np.testing.assert_allclose(float(loss), pg - 0.01 * ent[REAL].mean(), rtol=1e-6)
+    assert "value_loss" not in stats  # no critic, no value loss to report
+    # with a learned baseline: plus vf_coef x half the squared error to the returns, over real steps
+    loss, stats = reinforce_loss(t(logp), t(ent), t(values), batch(adv=adv, ret=ret), 0.01, vf_coef=0.25)
+    vl = 0.5 * ((values[REAL] - ret[REAL]) ** 2).mean()
+    np.testing.assert_allclose(float(stats["value_loss"]), vl, rtol=1e-6)
+    np.testing.assert_allclose(float(loss), pg + 0.25 * vl - 0.01 * ent[REAL].mean(), rtol=1e-6)
+
+
+def test_reinforce_with_a_critic_weighs_by_return_minus_value_and_learns_the_value():
+    import tests.toy_envs  # noqa: F401  (registers the toy envs)
+    from tests.helpers import trainer
+
+    flags = ("--alg", "reinforce", "--env", "tests.toy_envs:Countdown-v0", "--num-envs", "2", "--units", "8")
+    t = trainer(*flags, "--critic", "mlp", "--gamma", "0.5", "--norm-obs", "false", "--lr", "0.003")
+    t.runner.reset(seed=0)
+    ro = t.runner.collect(10, one_episode_each=True)  # episodes of 3 steps, reward 1 each
+    targets = t.alg.targets(ro)
+    G = np.array([1 + 0.5 + 0.25, 1 + 0.5, 1])[:, None].repeat(2, 1)
+    np.testing.assert_allclose(targets["ret"], G, rtol=1e-6)
+    x = G - ro.value
+    np.testing.assert_allclose(targets["adv"], (x - x.mean(0)) / (x.std(0) + 1e-8), rtol=1e-4, atol=1e-5)
+    np.testing.assert_array_equal(targets["value"], ro.value)
+    first = t.alg.update(t.alg.prepare(ro), 0.0, t.rng)
+    for _ in range(60):
+        t.runner.reset(seed=0)
+        metrics = t.alg.update(t.alg.prepare(t.runner.collect(10, one_episode_each=True)), 0.0, t.rng)
+    assert metrics["value_loss"] < 0.1 * first["value_loss"], (first, metrics)
+    assert metrics["explained_variance"] > 0.9, metrics
+    # without a critic the blog's weights: the returns standardised within each episode
+    t = trainer(*flags, "--gamma", "0.5", "--norm-obs", "false")
+    t.runner.reset(seed=0)
+    targets = t.alg.targets(t.runner.collect(10, one_episode_each=True))
+    np.testing.assert_allclose(targets["adv"], (G - G.mean(0)) / G.std(0), rtol=1e-4)
+    assert "value" not in targets and "value_loss" not in t.alg.metrics
 
 
 def test_minibatches_cover_every_sequence_once_per_epoch_with_padding_spread_thin():
@@ -91,4 +128,6 @@ def test_loss_inputs_of_the_wrong_shape_are_refused_not_broadcast():
     with pytest.raises(ValueError, match=r"values has shape \(2, 3, 1\)"):
         ppo_loss(tf.constant(ones), tf.constant(ones), tf.constant(ones[..., None]), b, 0.2, 0.5, 0.0)
     with pytest.raises(ValueError, match="logp has shape"):
-        reinforce_loss(tf.constant(ones[:, :2]), tf.constant(ones), b, 0.0)
+        reinforce_loss(tf.constant(ones[:, :2]), tf.constant(ones), None, b, 0.0)
+    with pytest.raises(ValueError, match="values has shape"):
+        reinforce_loss(tf.constant(ones), tf.constant(ones), tf.constant(ones[..., None]), b, 0.0)

@@ -86,8 +86,13 @@ class Algorithm(abc.ABC):
         return train(batch.arrays())
 
     def diagnostics(self, batch: SequenceBatch) -> dict[str, float]:
-        """Metrics computed outside the compiled update."""
-        return {}
+        """Metrics computed outside the compiled update: how much of the returns' variance the
+        collection-time values explain, where there is a critic."""
+        if batch.value is None:
+            return {}
+        m = batch.mask > 0
+        ret, val = batch.ret[m], batch.value[m]
+        return {"explained_variance": float(1 - np.var(ret - val) / (np.var(ret) + 1e-8))}
 
     def prepare(self, rollout: Rollout) -> SequenceBatch:
         return SequenceBatch.gather(rollout, self.cfg.seq_len, **self.targets(rollout))

@@ -119,11 +119,6 @@ class PPO(Algorithm):
         padded = {k: np.concatenate([v, np.zeros((fill,) + v.shape[1:], v.dtype)]) for k, v in batch.arrays().items()}
         return train(padded, perms)
 
-    def diagnostics(self, batch: SequenceBatch) -> dict[str, float]:
-        m = batch.mask > 0
-        ret, val = batch.ret[m], batch.value[m]
-        return {"explained_variance": float(1 - np.var(ret - val) / (np.var(ret) + 1e-8))}
-
     def compile(self, arrays: dict[str, np.ndarray]) -> Callable:
         c, policy, opt = self.cfg, self.policy, self.optimizer
         variables = policy.trainable_variables
