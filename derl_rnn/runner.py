@@ -1,4 +1,12 @@
-"""Steps a vector env with the policy, recording each step's inner state as an extra observation."""
+"""Steps a vector env with the policy, recording each step's inner state as an extra observation.
+
+The whole rollout is one compiled TensorFlow call: a ``tf.while_loop`` whose body is the
+policy's act step and then the envs' step, the latter a ``tf.numpy_function`` back into Python
+(``_env_step``: the envs, episode statistics, observation and reward scaling, all in numpy as
+before). Called from Python once per vector step, the act step costs several times its compiled
+work in call overhead; inside the loop it does not, and the rollout stays exactly the one a
+Python loop over the same calls gives (the same compiled act step, in the same order).
+"""
 
 from __future__ import annotations
 
@@ -10,6 +18,9 @@ from derl_rnn.data import Rollout
 from derl_rnn.env_groups import EnvGroups, VecStep
 from derl_rnn.envs import ObsNormalizer, RewardScaler
 from derl_rnn.policy import ActorCritic
+
+# what the rollout stores at every step, in this order
+KEYS = ("obs", "state", "action", "logp", "value", "reward", "terminated", "truncated", "final_value", "valid")
 
 
 class Runner:
@@ -31,73 +42,113 @@ class Runner:
         self.n = envs.num_envs
         space = envs.single_action_space
         self.low, self.high = (space.low, space.high) if isinstance(space, gym.spaces.Box) else (None, None)
+        self.episodes: list[tuple[float, int]] = []
+        self.error: BaseException | None = None  # what _env_step raised, re-raised as itself by collect
+        self.loop = self._compile_loop()
 
     def reset(self, seed: int | None = None) -> None:
         self.obs = self.obs_norm(self.envs.reset(seed=seed), update=True)
         self.state = self.policy.initial_state(self.n)
 
-    def act_and_step(self) -> tuple[list[np.ndarray], VecStep]:
-        """One act call for every env, then each group of envs is sent its actions, so that groups
-        in worker processes step at the same time. -> (action, logp, value, next state), the step."""
-        out = [x.numpy() for x in self.act(self.obs, self.state)]
-        env_action = out[0] if self.low is None else np.clip(out[0], self.low, self.high)
-        for g, (lo, hi) in enumerate(self.envs.groups):
-            self.envs.send(g, env_action[lo:hi])
-        return out, VecStep.concat([self.envs.receive(g) for g in range(len(self.envs.groups))])
+    def _env_step(self, action: np.ndarray, live: np.ndarray) -> tuple[np.ndarray, ...]:
+        """The envs' half of a vector step, called from inside the compiled loop. Each group of envs
+        is sent its actions before any is received, so groups in worker processes step at the same
+        time. -> (next observations, scaled rewards, terminated, truncated, final observations),
+        observations normalised (the final ones with the statistics from before this step's)."""
+        try:
+            env_action = action if self.low is None else np.clip(action, self.low, self.high)
+            for g, (lo, hi) in enumerate(self.envs.groups):
+                self.envs.send(g, env_action[lo:hi])
+            s = VecStep.concat([self.envs.receive(g) for g in range(len(self.envs.groups))])
+            done = s.terminated | s.truncated
+            ended = done & live
+            self.episodes += [(float(r), int(n)) for r, n in zip(s.episode_return[ended], s.episode_length[ended])]
+            final_obs = self.obs_norm(s.final_obs)
+            reward = self.reward_scaler(s.reward, done)
+            return self.obs_norm(s.obs, update=True), reward, s.terminated, s.truncated, final_obs
+        except BaseException as e:  # TensorFlow would turn it into an error of its own
+            self.error = e
+            raise
+
+    def _compile_loop(self) -> tf.types.experimental.ConcreteFunction:
+        """(obs, state, steps, budget, one_episode_each) -> (obs, state after the last step, the
+        stored (T, N) arrays in ``KEYS`` order); see ``collect``."""
+        n, d, h = self.n, self.policy.obs_dim, self.policy.state_size
+        act, value, has_critic = self.act, self.value, self.policy.has_critic
+        outputs = act.structured_outputs  # (action, logp, value, next state) specs
+        dtypes = [tf.float32, tf.float32, tf.bool, tf.bool, tf.float32]
+        spec = [
+            tf.TensorSpec((n, d), tf.float32),
+            tf.TensorSpec((n, h), tf.float32),
+            tf.TensorSpec((), tf.int32),
+            tf.TensorSpec((), tf.int64),
+            tf.TensorSpec((), tf.bool),
+        ]
+        stored = [tf.float32, tf.float32, outputs[0].dtype, tf.float32, tf.float32, tf.float32] + [tf.bool] * 2
+        stored += [tf.float32, tf.bool]
+
+        def budgeted(live: tf.Tensor, left: tf.Tensor) -> tf.Tensor:
+            return live & (tf.cumsum(tf.cast(live, tf.int64)) <= left)
+
+        @tf.function(input_signature=spec, autograph=False)
+        def loop(obs, state, steps, budget, one_episode_each):
+            def cond(t, obs, state, live, counted, arrays):
+                return (t < steps) & tf.reduce_any(budgeted(live, budget - counted))
+
+            def body(t, obs, state, live, counted, arrays):
+                live = budgeted(live, budget - counted)
+                action, logp, v, next_state = act(obs, state)
+                next_obs, reward, term, trunc, final_obs = tf.numpy_function(
+                    self._env_step, [action, live], dtypes, stateful=True
+                )
+                next_obs.set_shape((n, d))
+                final_obs.set_shape((n, d))
+                reward, term, trunc = (tf.ensure_shape(x, (n,)) for x in (reward, term, trunc))
+                done = term | trunc
+                final_value = tf.zeros(n)
+                if has_critic:  # the value of a truncated episode's final observation, to bootstrap from
+                    final_value = tf.cond(
+                        tf.reduce_any(trunc),
+                        lambda: tf.where(trunc, value(final_obs, next_state), 0.0),
+                        lambda: final_value,
+                    )
+                step = (obs, state, action, logp, v, reward, term, trunc, final_value, live)
+                arrays = [a.write(t, x) for a, x in zip(arrays, step)]
+                counted += tf.reduce_sum(tf.cast(live, tf.int64))
+                live = tf.where(one_episode_each, live & ~done, live)
+                next_state = tf.where(done[:, None], 0.0, next_state)
+                return t + 1, next_obs, next_state, live, counted, arrays
+
+            arrays = [tf.TensorArray(dt, size=0, dynamic_size=True) for dt in stored]
+            start = (tf.constant(0), obs, state, tf.ones(n, tf.bool), tf.constant(0, tf.int64), arrays)
+            _, obs, state, _, _, arrays = tf.while_loop(cond, body, start)
+            return obs, state, [a.stack() for a in arrays]
+
+        return loop.get_concrete_function()
 
     def collect(self, steps: int, one_episode_each: bool = False, budget: int | None = None) -> Rollout:
         """``steps`` vector steps; with ``one_episode_each`` envs whose first episode ended stop
         counting (their later steps are ``valid = False``) and the loop ends once all have. With a
         ``budget``, no more than that many valid steps: the envs past it sit the rest out, so that
         training ends on its total (all envs step together, so a budget cuts some of them short)."""
-        keys = ("obs", "state", "action", "logp", "value", "reward", "terminated", "truncated", "final_value", "valid")
-        buf: dict[str, list] = {k: [] for k in keys}
-        episodes: list[tuple[float, int]] = []
-        live, counted = np.ones(self.n, bool), 0
-        for _ in range(steps):
-            if budget is not None:
-                live = live & (np.cumsum(live) <= budget - counted)
-            if not live.any():
-                break
-            (action, logp, value, next_state), stepped = self.act_and_step()
-            term, trunc = stepped.terminated, stepped.truncated
-            done = term | trunc
-            final_value = np.zeros(self.n, np.float32)
-            if done.any():
-                ended = done & live
-                returns, lengths = stepped.episode_return[ended], stepped.episode_length[ended]
-                episodes += [(float(r), int(n)) for r, n in zip(returns, lengths)]
-                if trunc.any() and self.policy.has_critic:
-                    final_value = self.value(self.obs_norm(stepped.final_obs), next_state).numpy()
-                    final_value = np.where(trunc, final_value, np.float32(0))
-                next_state[done] = 0.0
-            for k, v in zip(
-                keys,
-                (
-                    self.obs,
-                    self.state,
-                    action,
-                    logp,
-                    value,
-                    self.reward_scaler(stepped.reward, done),
-                    term,
-                    trunc,
-                    final_value,
-                    live,
-                ),
-            ):
-                buf[k].append(v)
-            counted += int(live.sum())
-            live = live & ~done if one_episode_each else live
-            self.obs, self.state = self.obs_norm(stepped.obs, update=True), next_state
+        self.episodes = []
+        limit = np.iinfo(np.int64).max if budget is None else budget
+        try:
+            obs, state, arrays = self.loop(self.obs, self.state, steps, limit, one_episode_each)
+        except tf.errors.OpError:
+            if self.error is None:
+                raise
+            error, self.error = self.error, None
+            raise error from None
+        self.obs, self.state = obs.numpy(), state.numpy()
+        arrays = dict(zip(KEYS, (a.numpy() for a in arrays)))
         last_value = (
             self.value(self.obs, self.state).numpy() if self.policy.has_critic else np.zeros(self.n, np.float32)
         )
-        arrays = {k: np.stack(v) for k, v in buf.items()}
         bad = [k for k in ("action", "state", "value") if not np.isfinite(arrays[k]).all()]
         if bad or not np.isfinite(self.state).all():
             raise FloatingPointError(
                 f"non-finite {', '.join(bad or ['state'])} while acting (the policy diverged in the rollout, "
                 "before any update on it); no checkpoint was written after it"
             )
-        return Rollout(**arrays, last_value=last_value, episodes=episodes)
+        return Rollout(**arrays, last_value=last_value, episodes=self.episodes)
