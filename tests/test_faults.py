@@ -293,6 +293,7 @@ BAD_RUNS = [
     (["--policy", "cfc", "--grad", "adjoint"], "--grad has no effect here"),
     (["--policy", "ltc", "--rtol", "0.1"], "--rtol has no effect here"),
     (["--control-penalty", "0.5"], "--control-penalty has no effect here"),
+    (["--alg", "reinforce", "--vf-coef", "1"], "--vf-coef has no effect here"),
     (["--preset", "fastest"], "--preset 'fastest' is unknown"),
     (["--preset", "cartpole-report", "--alg", "reinforce"], "is for --alg ppo"),
     (["--norm-obs", "maybe"], "'maybe'"),
