@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+from collections.abc import Callable
 from typing import Any
 
 from derl_rnn.config import ALGS, CONFIGS, POLICY_KINDS, PRESETS, OdeOptions, TrainConfig, flag_name, with_preset
@@ -27,6 +28,20 @@ def positive_int(text: str) -> int:
 
 
 class Parser(argparse.ArgumentParser):
+    """One-line errors; ``checks`` are run on the parsed flags, each returning an error or None
+    (for what depends on two flags at once)."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.checks: list[Callable[[argparse.Namespace], str | None]] = []
+
+    def parse_args(self, args=None, namespace=None) -> argparse.Namespace:  # type: ignore[override]
+        parsed = super().parse_args(args, namespace)
+        for check in self.checks:
+            if message := check(parsed):
+                self.error(message)
+        return parsed
+
     def error(self, message: str):
         """One line, exit status 2."""
         self.exit(2, f"{self.prog}: error: {message}\n")

@@ -91,6 +91,7 @@ def test_launch_flags_reach_the_launcher_and_bad_ones_exit_2(monkeypatch, capsys
         (["--backend", "ray"], 'pip install -e ".[ray]"'),
         (["--backend", "slurm"], "'slurm'"),
         (["--address", "10.0.0.1"], "host:port"),
+        (["--address", "auto"], "--address auto needs --backend ray"),
     ]:
         with pytest.raises(SystemExit) as stop:
             p.parse_args(argv)

@@ -36,7 +36,7 @@ from collections.abc import Callable, Mapping
 from typing import Any
 
 from derl_rnn import checkpoint
-from derl_rnn.cli import positive_int, to_argv
+from derl_rnn.cli import Parser, positive_int, to_argv
 from derl_rnn.compile_cache import with_cache
 from derl_rnn.config import TrainConfig
 
@@ -186,9 +186,7 @@ def ray_address(text: str) -> str:
     return text
 
 
-def add_launch_flags(
-    p: argparse.ArgumentParser, workers_help: str = "training processes at a time (--backend local)"
-) -> None:
+def add_launch_flags(p: Parser, workers_help: str = "training processes at a time (--backend local)") -> None:
     """Where and how the runs train (the launcher's arguments); ``launch_options`` reads them back."""
     p.add_argument("--workers", type=positive_int, default=2, help=workers_help)
     p.add_argument("--backend", type=backend, default="local", help=f"where the runs train: {', '.join(BACKENDS)}")
@@ -203,6 +201,13 @@ def add_launch_flags(
         type=positive_int,
         default=None,
         help="CPUs of one run: its TensorFlow thread pools and, on Ray, its request (default: local all, Ray 1)",
+    )
+    p.checks.append(
+        lambda a: (
+            f"--address {a.address} needs --backend ray (the local backend has no cluster)"
+            if a.address and a.backend != "ray"
+            else None
+        )
     )
 
 
