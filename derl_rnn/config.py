@@ -161,7 +161,7 @@ class TrainConfig:
     env_workers: int = option(
         0,
         "step the envs in N worker processes, N groups stepping at once after one act call for all; "
-        "keep N below the free cores (0 = in this process)",
+        "keep N below the usable cores, or the run warns (0 = in this process)",
         low=0,
     )
     total_steps: int = option(150_000, "env steps to train for", low=1)

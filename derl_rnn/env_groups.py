@@ -155,7 +155,15 @@ class WorkerEnvs:
         # the worker imports derl_rnn from where this process did, installed or not
         root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
         env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [root, os.environ.get("PYTHONPATH")]))}
-        self.spin = SPIN_S if workers < len(os.sched_getaffinity(0)) else 0.0  # else spinning takes turns
+        cores = len(os.sched_getaffinity(0))
+        self.spin = SPIN_S if workers < cores else 0.0  # else spinning takes turns
+        if workers >= cores:
+            fewer = "0" if cores == 1 else f"0 to {cores - 1}"
+            print(
+                f"note: --env-workers {workers} on {cores} usable core(s): the trainer and its workers take turns "
+                f"on them, which is slower than --env-workers {fewer}",
+                file=sys.stderr,
+            )
         self.conns, self.workers = [], []
         for lo, hi in self.groups:
             mine, theirs = socket.socketpair()

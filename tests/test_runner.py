@@ -1,6 +1,7 @@
 """The runner: inner states reset at episode starts, truncation bootstrap values, episode stats."""
 
 import dataclasses
+import os
 
 import numpy as np
 import pytest
@@ -92,8 +93,11 @@ def test_env_workers_collect_the_same_rollout_bit_for_bit(env):
             assert_equal(getattr(here, field.name), getattr(there, field.name))
 
 
-def test_a_dead_env_worker_is_an_error_that_names_it():
+def test_a_dead_env_worker_is_an_error_that_names_it(capsys, monkeypatch):
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1})
     t = trainer("--policy", "mlp", "--num-envs", "2", "--env-workers", "2")
+    # 2 workers and the trainer on 2 cores take turns: the run says so
+    assert "--env-workers 2 on 2 usable core(s)" in capsys.readouterr().err
     t.runner.reset(seed=0)
     t.envs.workers[1].kill()
     with pytest.raises(ChildProcessError, match="env worker 1 of 2 died"):
