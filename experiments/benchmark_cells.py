@@ -33,6 +33,8 @@ import subprocess
 import sys
 import time
 
+from derl_rnn.quiet import import_tensorflow
+
 BATCH, SEQ, UNITS, N_IN, ENVS = 64, 16, 32, 4, 16
 
 
@@ -139,6 +141,10 @@ def main() -> None:
         "--memory-child", nargs=4, metavar=("KIND", "SOLVER", "GRAD", "UNFOLDS"), help=argparse.SUPPRESS
     )
     args = parser.parse_args()
+    import_tensorflow()  # before the functions below load it, so without TensorFlow's C++ start-up lines
+    import tensorflow as tf
+
+    tf.get_logger().setLevel("ERROR")  # each configuration traces functions of its own: retracing is the point
     if args.memory_child:
         kind, solver, grad, unfolds = args.memory_child
         return memory_child(kind, solver, grad, int(unfolds))
