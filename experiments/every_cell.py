@@ -78,14 +78,12 @@ def plot_profile(
 
 def main(argv: list[str] | None = None) -> int:
     p = experiment.parser(__doc__)
-    p.add_argument("--kinds", default=",".join(POLICY_KINDS), help="policy kinds, comma-separated")
-    p.add_argument("--tasks", default=",".join(TASKS), help="tasks, comma-separated")
+    p.add_argument(
+        "--kinds", type=experiment.names(POLICY_KINDS), default=list(POLICY_KINDS), help="policy kinds, comma-separated"
+    )
+    p.add_argument("--tasks", type=experiment.names(TASKS), default=list(TASKS), help="tasks, comma-separated")
     args = p.parse_args(argv)
-    kinds, tasks = [k for k in args.kinds.split(",") if k], [t for t in args.tasks.split(",") if t]
-    for flag, names, allowed in (("--kinds", kinds, POLICY_KINDS), ("--tasks", tasks, tuple(TASKS))):
-        bad = [n for n in names if n not in allowed]
-        if bad or not names:
-            p.error(f"{flag} {(bad or [''])[0]!r} is unknown; choose from {', '.join(allowed)}")
+    kinds, tasks = args.kinds, args.tasks
     root = experiment.root(args, __file__)
     budgets = {
         "cartpole": experiment.pick(args, 200_000, 20_000, 256),

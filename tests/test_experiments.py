@@ -1,5 +1,5 @@
 """Every experiment script runs end to end at its --tiny size and writes its figures and tables
-(the Acrobot one runs at --quick in test_sweep.py); bad flags stop them before any run."""
+(the Acrobot one's blog settings run at --quick in test_sweep.py); bad flags stop them before any run."""
 
 import csv
 import importlib
@@ -32,7 +32,8 @@ TINY = {
         {"every_cell.csv": ["cartpole"] * 2 + ["masked"] * 2},
     ),
 }
-EXTRA = {"every_cell": ["--kinds", "mlp,ltc"]}
+TINY["acrobot_gru_reinforce"] = (["episode_length.png"], {"final.csv": ["gru-baseline-s0"]})
+EXTRA = {"every_cell": ["--kinds", "mlp,ltc"], "acrobot_gru_reinforce": ["--settings", "baseline"]}
 
 
 @pytest.mark.parametrize("script", TINY)
@@ -51,6 +52,8 @@ def test_tiny_experiment_writes_its_figures_and_tables(script, tmp_path):
 
 
 def test_experiment_bad_flags_exit_2_with_one_line(tmp_path, capsys):
+    import experiments.acrobot_gru_reinforce as acrobot
+    import experiments.every_cell as every_cell
     import experiments.neuron_count as neuron_count
     import experiments.portraits as portraits
 
@@ -58,6 +61,8 @@ def test_experiment_bad_flags_exit_2_with_one_line(tmp_path, capsys):
         (neuron_count.main, ["--seeds", "0"], "'0'"),
         (neuron_count.main, ["--workers", "two"], "'two'"),
         (portraits.main, ["--run-dir", str(tmp_path)], str(tmp_path)),
+        (acrobot.main, ["--settings", "blog,tuned"], "'tuned' is unknown; choose from blog, baseline"),
+        (every_cell.main, ["--kinds", ""], "'' is unknown"),
     ]:
         with pytest.raises(SystemExit) as stop:
             main([*argv, "--root", str(tmp_path / "out")])

@@ -53,19 +53,20 @@ def test_quick_experiment_then_relaunch_skips_then_resumes(tmp_path, capsys):
     import experiments.acrobot_gru_reinforce as acrobot
 
     root = str(tmp_path)
-    assert acrobot.main(["--quick", "--root", root]) == 0
+    quick = ["--quick", "--root", root, "--settings", "blog"]
+    assert acrobot.main(quick) == 0
     assert os.path.getsize(os.path.join(root, "episode_length.png")) > 0
     with open(os.path.join(root, "final.csv")) as f:
         rows = [line.split(",") for line in f.read().splitlines()[1:]]
     assert [r[0] for r in rows] == ["gru-s0", "gru-s1"]
-    for _, iterations, length in rows:  # Acrobot-v1 ends an episode after 500 steps at most
-        assert int(iterations) >= 40 and 0 < float(length) <= 500
+    for _, iterations, length, at_the_end in rows:  # Acrobot-v1 ends an episode after 500 steps at most
+        assert int(iterations) >= 40 and 0 < float(length) <= 500 and 0 < float(at_the_end) <= 500
     run_dir = os.path.join(root, "gru-s0")
     assert checkpoint.read_info(run_dir)["step"] == 20_000
     assert os.listdir(os.path.join(root, "xla_cache"))  # the seeds share their compiled programs
     stamp = os.path.getmtime(os.path.join(run_dir, "checkpoint.npz"))
     capsys.readouterr()
-    assert acrobot.main(["--quick", "--root", root]) == 0
+    assert acrobot.main(quick) == 0
     out = capsys.readouterr().out
     assert "gru-s0: finished, skipped" in out and "gru-s1: finished, skipped" in out
     assert os.path.getmtime(os.path.join(run_dir, "checkpoint.npz")) == stamp

@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 import csv
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any, TypeVar
 
 from derl_rnn.analysis import stats
@@ -48,6 +48,20 @@ def parser(doc: str, seeds: bool = True) -> argparse.ArgumentParser:
     if seeds:
         p.add_argument("--seeds", type=positive_int, default=3, help="seeds per setting (--quick, --tiny: fewer)")
     return p
+
+
+def names(allowed: Iterable[str]) -> Callable[[str], list[str]]:
+    """An argparse type: comma-separated names, each one of ``allowed``."""
+    allowed = tuple(allowed)
+
+    def parse(text: str) -> list[str]:
+        given = [n for n in text.split(",") if n]
+        bad = [n for n in given if n not in allowed]
+        if bad or not given:
+            raise argparse.ArgumentTypeError(f"{(bad or [''])[0]!r} is unknown; choose from {', '.join(allowed)}")
+        return given
+
+    return parse
 
 
 def size(args: argparse.Namespace) -> str:
