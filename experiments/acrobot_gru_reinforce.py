@@ -36,12 +36,16 @@ SETTINGS = {  # name -> (label, run-name prefix, what differs from the blog's se
 
 
 def mean_length_at_the_end(run_dir: str, total: int) -> float:
-    """The mean length of the episodes that ended in the last fifth of ``total`` steps: with one
-    episode per update, the steps after the last update at or before 4/5 of ``total`` over the
-    episodes ended after it."""
+    """The mean length of the episodes that ended in the last fifth of ``total`` steps. With one
+    episode per update, those are the steps from the last update at or before 4/5 of ``total`` to
+    the last update that ended an episode (the budget may cut the final one short), over the
+    episodes ended in between."""
     steps, episodes = read_curve(run_dir, "episodes")
     start = steps[steps <= total * 4 // 5].max(initial=0)
-    return float((total - start) / max(episodes[steps > start].sum(), 1))
+    ended = (steps > start) & (episodes > 0)
+    if not ended.any():
+        return float("nan")
+    return float((steps[ended].max() - start) / episodes[ended].sum())
 
 
 def main(argv: list[str] | None = None) -> int:
