@@ -39,7 +39,7 @@ def mean_length_at_the_end(run_dir: str, total: int) -> float:
     """The mean length of the episodes that ended in the last fifth of ``total`` steps. With one
     episode per update, those are the steps from the last update at or before 4/5 of ``total`` to
     the last update that ended an episode (the budget may cut the final one short), over the
-    episodes ended in between."""
+    episodes ended in between; NaN where none ended."""
     steps, episodes = read_curve(run_dir, "episodes")
     start = steps[steps <= total * 4 // 5].max(initial=0)
     ended = (steps > start) & (episodes > 0)
