@@ -189,18 +189,29 @@ def write_results(study: Any, root: str, space: dict) -> None:
     complete = [t for t in done if t.state == optuna.trial.TrialState.COMPLETE]
     sign = 1 if study.direction == optuna.study.StudyDirection.MINIMIZE else -1
     complete.sort(key=lambda t: sign * t.value)
+    # a pruned trial's value in Optuna is its last report, the running mean at that tenth of its budget:
+    # not the objective, so it goes in a column of its own
     rows = [
         (
             t.number,
             t.state.name.lower(),
-            None if t.value is None else round(t.value, 2),
+            round(t.value, 2) if t in complete else None,
+            _last_report(t),
             *(t.params.get(n) for n in space),
         )
         for t in complete + [t for t in done if t not in complete]
     ]
-    write_table(os.path.join(root, "trials.csv"), ("trial", "state", "value", *space), rows)
+    header = ("trial", "state", "value", "last report (tenth: running mean)", *space)
+    write_table(os.path.join(root, "trials.csv"), header, rows)
     if len(complete) >= 2 and len(space) >= 2:
         print(plot_importance(optuna.importance.get_param_importances(study), os.path.join(root, "importance.png")))
+
+
+def _last_report(trial: Any) -> str | None:
+    if not trial.intermediate_values:
+        return None
+    k = max(trial.intermediate_values)
+    return f"{k}: {trial.intermediate_values[k]:.2f}"
 
 
 def plot_importance(importance: dict[str, float], path: str) -> str:

@@ -42,6 +42,21 @@ def test_search_runs_trials_and_a_second_invocation_continues_the_study(tmp_path
         assert json.load(open(root / f"trial-{t.number:04d}" / "config.json"))["units"] == t.params["units"]
 
 
+def test_trials_csv_keeps_a_pruned_trials_last_report_apart_from_the_objective(tmp_path):
+    study = optuna.create_study(direction="minimize")
+    pruned = study.ask({"lr": optuna.distributions.FloatDistribution(1e-4, 1e-2)})
+    pruned.report(480.0, 2)  # Optuna stores this running mean as the pruned trial's value
+    study.tell(pruned, state=optuna.trial.TrialState.PRUNED)
+    complete = study.ask({"lr": optuna.distributions.FloatDistribution(1e-4, 1e-2)})
+    complete.report(120.0, 10)
+    study.tell(complete, 90.0)
+    tune.write_results(study, str(tmp_path), {"lr": {"low": 1e-4, "high": 1e-2}})
+    with open(tmp_path / "trials.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert [(r["trial"], r["state"], r["value"]) for r in rows] == [("1", "complete", "90.0"), ("0", "pruned", "")]
+    assert [r["last report (tenth: running mean)"] for r in rows] == ["10: 120.00", "2: 480.00"]
+
+
 def test_bad_space_is_one_line_exit_2(tmp_path, capsys):
     for text, named in [("{", "--space"), ('{"lr": {"low": 1}}', "'lr'"), ('{"colour": {"choices": [1]}}', "colour")]:
         (tmp_path / "space.json").write_text(text)
