@@ -63,7 +63,9 @@ class Runner:
             done = s.terminated | s.truncated
             ended = done & live
             self.episodes += [(float(r), int(n)) for r, n in zip(s.episode_return[ended], s.episode_length[ended])]
-            final_obs = self.obs_norm(s.final_obs)
+            # read only where an episode was truncated and a critic bootstraps from it
+            bootstrap = self.policy.has_critic and s.truncated.any()
+            final_obs = self.obs_norm(s.final_obs) if bootstrap else np.zeros_like(s.obs, np.float32)
             reward = self.reward_scaler(s.reward, done)
             return self.obs_norm(s.obs, update=True), reward, s.terminated, s.truncated, final_obs
         except BaseException as e:  # TensorFlow would turn it into an error of its own
@@ -75,8 +77,7 @@ class Runner:
         stored (T, N) arrays in ``KEYS`` order); see ``collect``."""
         n, d, h = self.n, self.policy.obs_dim, self.policy.state_size
         act, value, has_critic = self.act, self.value, self.policy.has_critic
-        outputs = act.structured_outputs  # (action, logp, value, next state) specs
-        dtypes = [tf.float32, tf.float32, tf.bool, tf.bool, tf.float32]
+        dtypes = [tf.float32, tf.float32, tf.bool, tf.bool, tf.float32]  # of _env_step's results
         spec = [
             tf.TensorSpec((n, d), tf.float32),
             tf.TensorSpec((n, h), tf.float32),
@@ -84,8 +85,8 @@ class Runner:
             tf.TensorSpec((), tf.int64),
             tf.TensorSpec((), tf.bool),
         ]
-        stored = [tf.float32, tf.float32, outputs[0].dtype, tf.float32, tf.float32, tf.float32] + [tf.bool] * 2
-        stored += [tf.float32, tf.bool]
+        stored = dict.fromkeys(KEYS, tf.float32) | dict.fromkeys(("terminated", "truncated", "valid"), tf.bool)
+        stored["action"] = act.structured_outputs[0].dtype  # int for discrete actions, float for boxes
 
         def budgeted(live: tf.Tensor, left: tf.Tensor) -> tf.Tensor:
             return live & (tf.cumsum(tf.cast(live, tf.int64)) <= left)
@@ -119,7 +120,7 @@ class Runner:
                 next_state = tf.where(done[:, None], 0.0, next_state)
                 return t + 1, next_obs, next_state, live, counted, arrays
 
-            arrays = [tf.TensorArray(dt, size=0, dynamic_size=True) for dt in stored]
+            arrays = [tf.TensorArray(stored[k], size=0, dynamic_size=True) for k in KEYS]
             start = (tf.constant(0), obs, state, tf.ones(n, tf.bool), tf.constant(0, tf.int64), arrays)
             _, obs, state, _, _, arrays = tf.while_loop(cond, body, start)
             return obs, state, [a.stack() for a in arrays]
