@@ -2,10 +2,10 @@
 
 The whole rollout is one compiled TensorFlow call: a ``tf.while_loop`` whose body is the
 policy's act step and then the envs' step, the latter a ``tf.numpy_function`` back into Python
-(``_env_step``: the envs, episode statistics, observation and reward scaling, all in numpy as
-before). Called from Python once per vector step, the act step costs several times its compiled
-work in call overhead; inside the loop it does not, and the rollout stays exactly the one a
-Python loop over the same calls gives (the same compiled act step, in the same order).
+(``_env_step``: the envs, episode statistics, observation and reward scaling, all in numpy).
+Called from Python once per vector step, the act step costs several times its compiled work in
+call overhead; inside the loop it does not. The env step also writes the step into numpy
+arrays, so that the graph's loop holds no more than the act step and the state it carries.
 """
 
 from __future__ import annotations
@@ -50,11 +50,11 @@ class Runner:
         self.obs = self.obs_norm(self.envs.reset(seed=seed), update=True)
         self.state = self.policy.initial_state(self.n)
 
-    def _env_step(self, action: np.ndarray, live: np.ndarray) -> tuple[np.ndarray, ...]:
-        """The envs' half of a vector step, called from inside the compiled loop. Each group of envs
-        is sent its actions before any is received, so groups in worker processes step at the same
-        time. -> (next observations, scaled rewards, terminated, truncated, final observations),
-        observations normalised (the final ones with the statistics from before this step's)."""
+    def _env_step(self, t, obs, state, action, logp, value, live, next_state) -> tuple[np.ndarray, np.ndarray]:
+        """The envs' half of vector step ``t``, called from inside the compiled loop with the act
+        step's inputs and outputs, which it stores. Each group of envs is sent its actions before
+        any is received, so groups in worker processes step at the same time. -> (next
+        observations, normalised; done)."""
         try:
             env_action = action if self.low is None else np.clip(action, self.low, self.high)
             for g, (lo, hi) in enumerate(self.envs.groups):
@@ -63,21 +63,23 @@ class Runner:
             done = s.terminated | s.truncated
             ended = done & live
             self.episodes += [(float(r), int(n)) for r, n in zip(s.episode_return[ended], s.episode_length[ended])]
-            # read only where an episode was truncated and a critic bootstraps from it
-            bootstrap = self.policy.has_critic and s.truncated.any()
-            final_obs = self.obs_norm(s.final_obs) if bootstrap else np.zeros_like(s.obs, np.float32)
+            if self.policy.has_critic and s.truncated.any():  # bootstrapped from after the loop
+                # final observations normalised with the statistics from before this step's
+                self.truncations.append((t, self.obs_norm(s.final_obs), next_state.copy(), s.truncated))
             reward = self.reward_scaler(s.reward, done)
-            return self.obs_norm(s.obs, update=True), reward, s.terminated, s.truncated, final_obs
+            for key, x in zip(KEYS, (obs, state, action, logp, value, reward, s.terminated, s.truncated)):
+                self.stored[key][t] = x
+            self.stored["valid"][t] = live
+            return self.obs_norm(s.obs, update=True), done
         except BaseException as e:  # TensorFlow would turn it into an error of its own
             self.error = e
             raise
 
     def _compile_loop(self) -> tf.types.experimental.ConcreteFunction:
-        """(obs, state, steps, budget, one_episode_each) -> (obs, state after the last step, the
-        stored (T, N) arrays in ``KEYS`` order); see ``collect``."""
+        """(obs, state, steps, budget, one_episode_each) -> (vector steps taken, obs, state after
+        the last); the steps themselves are written into ``self.stored``; see ``collect``."""
         n, d, h = self.n, self.policy.obs_dim, self.policy.state_size
-        act, value, has_critic = self.act, self.value, self.policy.has_critic
-        dtypes = [tf.float32, tf.float32, tf.bool, tf.bool, tf.float32]  # of _env_step's results
+        act = self.act
         spec = [
             tf.TensorSpec((n, d), tf.float32),
             tf.TensorSpec((n, h), tf.float32),
@@ -85,47 +87,41 @@ class Runner:
             tf.TensorSpec((), tf.int64),
             tf.TensorSpec((), tf.bool),
         ]
-        stored = dict.fromkeys(KEYS, tf.float32) | dict.fromkeys(("terminated", "truncated", "valid"), tf.bool)
-        stored["action"] = act.structured_outputs[0].dtype  # int for discrete actions, float for boxes
 
         def budgeted(live: tf.Tensor, left: tf.Tensor) -> tf.Tensor:
             return live & (tf.cumsum(tf.cast(live, tf.int64)) <= left)
 
         @tf.function(input_signature=spec, autograph=False)
         def loop(obs, state, steps, budget, one_episode_each):
-            def cond(t, obs, state, live, counted, arrays):
+            def cond(t, obs, state, live, counted):
                 return (t < steps) & tf.reduce_any(budgeted(live, budget - counted))
 
-            def body(t, obs, state, live, counted, arrays):
+            def body(t, obs, state, live, counted):
                 live = budgeted(live, budget - counted)
                 action, logp, v, next_state = act(obs, state)
-                next_obs, reward, term, trunc, final_obs = tf.numpy_function(
-                    self._env_step, [action, live], dtypes, stateful=True
+                next_obs, done = tf.numpy_function(
+                    self._env_step, [t, obs, state, action, logp, v, live, next_state], [tf.float32, tf.bool], True
                 )
                 next_obs.set_shape((n, d))
-                final_obs.set_shape((n, d))
-                reward, term, trunc = (tf.ensure_shape(x, (n,)) for x in (reward, term, trunc))
-                done = term | trunc
-                final_value = tf.zeros(n)
-                if has_critic:  # the value of a truncated episode's final observation, to bootstrap from
-                    final_value = tf.cond(
-                        tf.reduce_any(trunc),
-                        lambda: tf.where(trunc, value(final_obs, next_state), 0.0),
-                        lambda: final_value,
-                    )
-                step = (obs, state, action, logp, v, reward, term, trunc, final_value, live)
-                arrays = [a.write(t, x) for a, x in zip(arrays, step)]
+                done = tf.ensure_shape(done, (n,))
                 counted += tf.reduce_sum(tf.cast(live, tf.int64))
                 live = tf.where(one_episode_each, live & ~done, live)
                 next_state = tf.where(done[:, None], 0.0, next_state)
-                return t + 1, next_obs, next_state, live, counted, arrays
+                return t + 1, next_obs, next_state, live, counted
 
-            arrays = [tf.TensorArray(stored[k], size=0, dynamic_size=True) for k in KEYS]
-            start = (tf.constant(0), obs, state, tf.ones(n, tf.bool), tf.constant(0, tf.int64), arrays)
-            _, obs, state, _, _, arrays = tf.while_loop(cond, body, start)
-            return obs, state, [a.stack() for a in arrays]
+            start = (tf.constant(0), obs, state, tf.ones(n, tf.bool), tf.constant(0, tf.int64))
+            t, obs, state, _, _ = tf.while_loop(cond, body, start)
+            return t, obs, state
 
         return loop.get_concrete_function()
+
+    def _allocate(self, steps: int) -> None:
+        """Empty (steps, N, ...) arrays for ``_env_step`` to fill."""
+        n, action = self.n, self.act.structured_outputs[0]
+        shapes = {"obs": (self.policy.obs_dim,), "state": (self.policy.state_size,), "action": action.shape[1:]}
+        dtypes = {"action": action.dtype.as_numpy_dtype} | dict.fromkeys(("terminated", "truncated", "valid"), bool)
+        self.stored = {k: np.zeros((steps, n, *shapes.get(k, ())), dtypes.get(k, np.float32)) for k in KEYS}
+        self.truncations: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]] = []
 
     def collect(self, steps: int, one_episode_each: bool = False, budget: int | None = None) -> Rollout:
         """``steps`` vector steps; with ``one_episode_each`` envs whose first episode ended stop
@@ -133,16 +129,19 @@ class Runner:
         ``budget``, no more than that many valid steps: the envs past it sit the rest out, so that
         training ends on its total (all envs step together, so a budget cuts some of them short)."""
         self.episodes = []
+        self._allocate(steps)
         limit = np.iinfo(np.int64).max if budget is None else budget
         try:
-            obs, state, arrays = self.loop(self.obs, self.state, steps, limit, one_episode_each)
+            taken, obs, state = self.loop(self.obs, self.state, steps, limit, one_episode_each)
         except tf.errors.OpError:
             if self.error is None:
                 raise
             error, self.error = self.error, None
             raise error from None
         self.obs, self.state = obs.numpy(), state.numpy()
-        arrays = dict(zip(KEYS, (a.numpy() for a in arrays)))
+        arrays = {k: a[: int(taken)] for k, a in self.stored.items()}
+        for t, final_obs, next_state, truncated in self.truncations:  # the value a truncated episode ends on
+            arrays["final_value"][t] = np.where(truncated, self.value(final_obs, next_state).numpy(), 0.0)
         last_value = (
             self.value(self.obs, self.state).numpy() if self.policy.has_critic else np.zeros(self.n, np.float32)
         )
