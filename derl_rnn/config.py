@@ -146,9 +146,10 @@ class TrainConfig:
 
     alg: ClassVar[str]
     needs_critic: ClassVar[bool] = True
-    # what a resumed run may change: how long it trains, and where its envs step (worker processes and
-    # gymnasium's AsyncVectorEnv give the same steps as the envs in the trainer's process)
-    RESUME_MAY_CHANGE: ClassVar[tuple[str, ...]] = ("total_steps", "env_workers", "asynchronous")
+    # what a resumed run may change: how long it trains, where its envs step (worker processes and
+    # gymnasium's AsyncVectorEnv give the same steps as the envs in the trainer's process) and on how
+    # many threads (the same numbers with any)
+    RESUME_MAY_CHANGE: ClassVar[tuple[str, ...]] = ("total_steps", "env_workers", "asynchronous", "threads")
     POLICY_DEFAULTS: ClassVar[dict[str, dict[str, Any]]] = {"*": {"units": 64, "lr": 3e-4}}
 
     env: str = env_field("InvertedPendulum-v5")
@@ -163,6 +164,9 @@ class TrainConfig:
         "step the envs in N worker processes, N groups stepping at once after one act call for all; "
         "keep N below the usable cores, or the run warns (0 = in this process)",
         low=0,
+    )
+    threads: int = option(
+        1, "TensorFlow's intra- and inter-op threads, set when the run starts (0 = one per core)", low=0
     )
     total_steps: int = option(150_000, "env steps to train for", low=1)
     steps_per_env: int = option(128, "rollout length per env and update", low=1)

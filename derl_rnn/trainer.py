@@ -26,6 +26,7 @@ from derl_rnn.files import remove_temporaries, replace_atomically
 from derl_rnn.logger import Logger, discard_logs
 from derl_rnn.policy import build_policy
 from derl_rnn.runner import Runner
+from derl_rnn.threads import use_threads
 
 ALGORITHMS = {"ppo": PPO, "reinforce": Reinforce}
 
@@ -37,6 +38,7 @@ class Trainer:
 
     def __init__(self, cfg: TrainConfig, run_dir: str, resume: bool = False):
         self.cfg, self.run_dir = cfg, run_dir
+        use_threads(cfg.threads)  # first: TensorFlow fixes its thread pools with its first op
         keras.utils.set_random_seed(cfg.seed)
         self.envs = make_env_groups(
             cfg.env,

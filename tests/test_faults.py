@@ -273,6 +273,7 @@ BAD_RUNS = [
     (["--env-workers", "2", "--asynchronous", "true"], "--env-workers 2 needs --asynchronous false"),
     (["--envpool", "true", "--env-workers", "2"], "leave out --env-workers 2"),
     (["--envpool", "true", "--env", "tests.toy_envs:Countdown-v0"], "EnvPool"),
+    (["--threads", "-1"], "--threads must be >= 0, got -1"),
     (["--total-steps", "-5"], "--total-steps must be >= 1"),
     (["--total-steps", "1000"], "not a multiple of --num-envs 16"),
     (["--gamma", "2"], "--gamma must be <= 1, got 2"),

@@ -43,6 +43,32 @@ def test_same_seed_same_numbers(tmp_path):
     assert without_wall_clock(rows(tmp_path / "c")) != without_wall_clock(a)
 
 
+def test_the_number_of_threads_changes_no_number(tmp_path):
+    """Each run in a process of its own: TensorFlow fixes its thread pools with its first op."""
+    flags = [*TINY, "--policy", "gru", "--units", "8", "--total-steps", "256", "--logdir", str(tmp_path)]
+    for threads in ("1", "2"):
+        run = [sys.executable, "-m", "derl_rnn.run", *flags, "--threads", threads, "--run-name", threads]
+        subprocess.run(run, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    assert without_wall_clock(rows(tmp_path / "1")) == without_wall_clock(rows(tmp_path / "2"))
+    with np.load(tmp_path / "1" / "checkpoint.npz") as one, np.load(tmp_path / "2" / "checkpoint.npz") as two:
+        assert one.files == two.files
+        for key in one.files:
+            np.testing.assert_array_equal(one[key], two[key], err_msg=key)
+
+
+def test_threads_set_after_tensorflow_started_stay_as_they_were_with_a_note(capsys):
+    import tensorflow as tf
+
+    from derl_rnn.threads import use_threads
+
+    tf.constant(1.0) + 1.0  # TensorFlow has started (the suite's conftest gave it 1 thread of each)
+    use_threads(3)
+    assert "--threads 3 not applied" in capsys.readouterr().err
+    assert tf.config.threading.get_inter_op_parallelism_threads() == 1
+    use_threads(1)
+    assert capsys.readouterr().err == ""
+
+
 def test_saved_policy_loads_without_the_trainer(tmp_path):
     from tests.helpers import trainer
 
