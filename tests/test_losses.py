@@ -103,20 +103,36 @@ def test_reinforce_with_a_critic_weighs_by_return_minus_value_and_learns_the_val
 
 
 def test_minibatches_cover_every_sequence_once_per_epoch_with_padding_spread_thin():
-    from derl_rnn.algs.ppo import minibatch_indices, round_up
+    from derl_rnn.algs.ppo import minibatch_indices, minibatch_size, round_up
 
     assert [round_up(n) for n in (3, 8, 9, 15, 17, 33, 64, 65, 1000)] == [4, 8, 12, 16, 20, 40, 64, 80, 1024]
     assert len({round_up(n) for n in range(8, 12)}) == 2  # L > 1: a drifting count meets few shapes
     rng = np.random.default_rng(0)
     for n, m in [(2048, 32), (343, 32), (70, 4), (5, 8)]:
-        idx = minibatch_indices(n, m, 3, rng)
+        idx = minibatch_indices(n, m, 3, rng, minibatch_size(n, m))
         assert idx.shape[0] == 3 * m
         for epoch in idx.reshape(3, -1):
             real = epoch[epoch < n]
             assert sorted(real) == list(range(n))  # whole sequences, each exactly once
         fill = (idx == n).sum(1)
         assert fill.max() <= max(1, -(-fill.sum() // (3 * m)))  # the fill is spread evenly
-    assert (minibatch_indices(2048, 32, 1, rng) < 2048).all()  # the default rollout needs none
+    assert (minibatch_indices(2048, 32, 1, rng, minibatch_size(2048, 32)) < 2048).all()  # the default needs none
+
+
+def test_a_smaller_last_rollout_reuses_the_compiled_shape_with_the_same_real_minibatches():
+    from derl_rnn.algs.ppo import minibatch_indices
+
+    small, large = (minibatch_indices(31, 4, 2, np.random.default_rng(5), size) for size in (8, 32))
+    assert [list(row[row < 31]) for row in small] == [list(row[row < 31]) for row in large]
+    from tests.helpers import trainer
+
+    t = trainer("--env", "CartPole-v1", "--num-envs", "4", "--steps-per-env", "16", "--minibatches", "4")
+    t.runner.reset(seed=0)
+    shapes = []
+    train = lambda arrays, perms: shapes.append((arrays["obs"].shape, perms.shape)) or tf.zeros(6)  # noqa: E731
+    for steps in (16, 16, 5):  # the last one cut short, as by the budget
+        t.alg.call(train, t.alg.prepare(t.runner.collect(steps)), 0.0, t.rng)
+    assert len(set(shapes)) == 1, shapes
 
 
 def test_loss_inputs_of_the_wrong_shape_are_refused_not_broadcast():

@@ -6,6 +6,9 @@ needs fixed shapes, so the minibatch size is rounded up (``round_up``) and fille
 with an all-padding sequence, spread over the minibatches (at most about 1/4 of
 each): a rollout with a few more or fewer sequences reuses the compiled update
 instead of paying for a new XLA compile, which is seconds to minutes for a recurrent policy.
+A rollout with fewer sequences than one before it (the last one, cut short by the budget)
+is filled up to the largest size compiled so far, for the same reason: padding is masked
+out of every mean, so each minibatch still trains on the same real sequences.
 """
 
 from __future__ import annotations
@@ -76,11 +79,16 @@ def round_up(n: int) -> int:
     return -(-n // step) * step
 
 
-def minibatch_indices(n: int, minibatches: int, epochs: int, rng: np.random.Generator) -> np.ndarray:
+def minibatch_size(n: int, minibatches: int) -> int:
+    """Sequences per minibatch for ``n`` sequences, rounded up."""
+    return round_up(-(-n // minibatches))
+
+
+def minibatch_indices(n: int, minibatches: int, epochs: int, rng: np.random.Generator, size: int) -> np.ndarray:
     """(epochs * minibatches, size) sequence indices: each epoch a fresh shuffle of whole sequences,
     filled up with index ``n`` (the padding sequence); minibatch k takes every minibatches-th
-    entry of the shuffle, so the fill at its end is spread over the minibatches."""
-    size = round_up(-(-n // minibatches))
+    entry of the shuffle, so the fill at its end is spread over the minibatches, and a larger
+    ``size`` adds fill only (the same real sequences in each minibatch)."""
     fill = np.full(size * minibatches - n, n)
     return np.concatenate(
         [np.concatenate([rng.permutation(n), fill]).reshape(size, minibatches).T for _ in range(epochs)]
@@ -91,6 +99,10 @@ class PPO(Algorithm):
     name = "PPO"
     metrics = ("policy_loss", "value_loss", "entropy", "approx_kl", "clip_frac", "grad_norm")
     cfg: PPOConfig
+
+    def __init__(self, policy, cfg: PPOConfig):
+        super().__init__(policy, cfg)
+        self.size = 0  # the largest minibatch size compiled so far
 
     def make_optimizer(self) -> keras.optimizers.Optimizer:
         return keras.optimizers.Adam(self.cfg.lr, epsilon=self.cfg.adam_eps, name="adam")  # named: checkpoint keys
@@ -113,7 +125,8 @@ class PPO(Algorithm):
         if c.anneal_lr:
             self.optimizer.learning_rate = c.lr * (1.0 - progress)
         n = len(batch)
-        perms = minibatch_indices(n, c.minibatches, c.epochs, rng)
+        self.size = max(self.size, minibatch_size(n, c.minibatches))
+        perms = minibatch_indices(n, c.minibatches, c.epochs, rng, self.size)
         # the batch grows to minibatches x size too: XLA compiles for the shapes of all inputs
         fill = perms.shape[1] * c.minibatches - n
         padded = {k: np.concatenate([v, np.zeros((fill,) + v.shape[1:], v.dtype)]) for k, v in batch.arrays().items()}
