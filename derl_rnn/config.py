@@ -19,6 +19,7 @@ import math
 import numbers
 from typing import Any, ClassVar
 
+from derl_rnn.cpu import parse_cores
 from derl_rnn.presets import PRESETS
 
 # Names of the choices, here so that the command line can check them before TensorFlow loads;
@@ -148,8 +149,8 @@ class TrainConfig:
     needs_critic: ClassVar[bool] = True
     # what a resumed run may change: how long it trains, where its envs step (worker processes and
     # gymnasium's AsyncVectorEnv give the same steps as the envs in the trainer's process) and on how
-    # many threads (the same numbers with any)
-    RESUME_MAY_CHANGE: ClassVar[tuple[str, ...]] = ("total_steps", "env_workers", "asynchronous", "threads")
+    # many threads and which cores (the same numbers with any)
+    RESUME_MAY_CHANGE: ClassVar[tuple[str, ...]] = ("total_steps", "env_workers", "asynchronous", "threads", "cores")
     POLICY_DEFAULTS: ClassVar[dict[str, dict[str, Any]]] = {"*": {"units": 64, "lr": 3e-4}}
 
     env: str = env_field("InvertedPendulum-v5")
@@ -168,6 +169,7 @@ class TrainConfig:
     threads: int = option(
         1, "TensorFlow's intra- and inter-op threads, set when the run starts (0 = one per core)", low=0
     )
+    cores: str = option("", "the cores the run and what it starts run on, e.g. 0 or 2,3 ('' = where the OS puts them)")
     total_steps: int = option(150_000, "env steps to train for", low=1)
     steps_per_env: int = option(128, "rollout length per env and update", low=1)
     seq_len: int = option(
@@ -211,6 +213,7 @@ class TrainConfig:
                 f"--total-steps {self.total_steps} is not a multiple of --num-envs {self.num_envs} (all envs step "
                 f"together); use {lower or self.num_envs} or {lower + self.num_envs}"
             )
+        parse_cores(self.cores)
         if self.env_workers > self.num_envs:
             raise ValueError(
                 f"--env-workers {self.env_workers} is more than --num-envs {self.num_envs}; each worker steps at "

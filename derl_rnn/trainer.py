@@ -20,13 +20,13 @@ from derl_rnn import checkpoint
 from derl_rnn.algs.ppo import PPO
 from derl_rnn.algs.reinforce import Reinforce
 from derl_rnn.config import TrainConfig
+from derl_rnn.cpu import use_cores, use_threads
 from derl_rnn.env_groups import make_env_groups
 from derl_rnn.envs import ObsNormalizer, RewardScaler, parse_mask
 from derl_rnn.files import remove_temporaries, replace_atomically
 from derl_rnn.logger import Logger, discard_logs
 from derl_rnn.policy import build_policy
 from derl_rnn.runner import Runner
-from derl_rnn.threads import use_threads
 
 ALGORITHMS = {"ppo": PPO, "reinforce": Reinforce}
 
@@ -38,7 +38,8 @@ class Trainer:
 
     def __init__(self, cfg: TrainConfig, run_dir: str, resume: bool = False):
         self.cfg, self.run_dir = cfg, run_dir
-        use_threads(cfg.threads)  # first: TensorFlow fixes its thread pools with its first op
+        use_cores(cfg.cores)  # first: the threads TensorFlow starts with its first op inherit the cores
+        use_threads(cfg.threads)  # and it fixes their number then
         keras.utils.set_random_seed(cfg.seed)
         self.envs = make_env_groups(
             cfg.env,

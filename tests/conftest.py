@@ -2,6 +2,6 @@
 any test's first TensorFlow op fixes them."""
 
 from derl_rnn.config import TrainConfig
-from derl_rnn.threads import use_threads
+from derl_rnn.cpu import use_threads
 
 use_threads(TrainConfig.__dataclass_fields__["threads"].default)

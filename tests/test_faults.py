@@ -274,6 +274,8 @@ BAD_RUNS = [
     (["--envpool", "true", "--env-workers", "2"], "leave out --env-workers 2"),
     (["--envpool", "true", "--env", "tests.toy_envs:Countdown-v0"], "EnvPool"),
     (["--threads", "-1"], "--threads must be >= 0, got -1"),
+    (["--cores", "0-3"], "--cores '0-3' is not a comma-separated list"),
+    (["--cores", "999"], "--cores 999: this process may run on cores"),
     (["--total-steps", "-5"], "--total-steps must be >= 1"),
     (["--total-steps", "1000"], "not a multiple of --num-envs 16"),
     (["--gamma", "2"], "--gamma must be <= 1, got 2"),

@@ -80,12 +80,11 @@ def test_launch_flags_reach_the_launcher_and_bad_ones_exit_2(monkeypatch, capsys
     import importlib.util
 
     from derl_rnn.studies import experiment
-    from derl_rnn.studies.launcher import launch_options, thread_env
+    from derl_rnn.studies.launcher import launch_options
 
     p = experiment.parser("doc")
     args = p.parse_args(["--backend", "local", "--cpus-per-trial", "3", "--workers", "4"])
     assert launch_options(args) == dict(workers=4, backend="local", address="", cpus_per_trial=3)
-    assert thread_env(3)["TF_NUM_INTRAOP_THREADS"] == "3" and thread_env(None) == {}
     find_spec = importlib.util.find_spec
     monkeypatch.setattr(importlib.util, "find_spec", lambda name: None if name == "ray" else find_spec(name))
     for argv, named in [
@@ -98,3 +97,24 @@ def test_launch_flags_reach_the_launcher_and_bad_ones_exit_2(monkeypatch, capsys
             p.parse_args(argv)
         err = capsys.readouterr().err
         assert stop.value.code == 2 and len(err.strip().splitlines()) == 1 and named in err
+
+
+def test_parallel_local_runs_get_cores_of_their_own_where_there_are_enough(monkeypatch, tmp_path):
+    from derl_rnn.config import PPOConfig
+    from derl_rnn.studies import launcher
+    from derl_rnn.studies.launcher import RunSpec, with_cpus
+
+    spec = RunSpec("a", PPOConfig())
+    assert with_cpus(spec, 3, [4, 5]).config.threads == 3 and with_cpus(spec, 3, [4, 5]).config.cores == "4,5"
+    assert with_cpus(spec, None).config == spec.config  # the run's own --threads, the OS's cores
+    own = RunSpec("b", PPOConfig(cores="1"))
+    assert with_cpus(own, None, [0]).config.cores == "1"  # a run that names its cores keeps them
+    monkeypatch.setattr(launcher.os, "sched_getaffinity", lambda pid: {0, 1})
+    given = []
+    monkeypatch.setattr(launcher, "train", lambda spec, root, env: given.append(spec.config.cores) or (False, 0))
+    specs = [RunSpec(f"r{i}", PPOConfig(env_workers=2 if i == 3 else 0)) for i in range(4)]
+    launcher._local(specs, str(tmp_path), 2, None, {}, lambda *a: None)
+    assert set(given) == {"0", "1", ""} and given.count("") == 1  # the run with env workers is not pinned
+    given.clear()
+    launcher._local(specs[:2], str(tmp_path), 2, 2, {}, lambda *a: None)  # 2 runs of 2 cores on 2: the OS's
+    assert given == ["", ""]

@@ -43,11 +43,11 @@ def test_same_seed_same_numbers(tmp_path):
     assert without_wall_clock(rows(tmp_path / "c")) != without_wall_clock(a)
 
 
-def test_the_number_of_threads_changes_no_number(tmp_path):
+def test_the_number_of_threads_and_the_cores_change_no_number(tmp_path):
     """Each run in a process of its own: TensorFlow fixes its thread pools with its first op."""
     flags = [*TINY, "--policy", "gru", "--units", "8", "--total-steps", "256", "--logdir", str(tmp_path)]
-    for threads in ("1", "2"):
-        run = [sys.executable, "-m", "derl_rnn.run", *flags, "--threads", threads, "--run-name", threads]
+    for where in (["--threads", "1"], ["--threads", "2", "--cores", "0"]):
+        run = [sys.executable, "-m", "derl_rnn.run", *flags, *where, "--run-name", where[1]]
         subprocess.run(run, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     assert without_wall_clock(rows(tmp_path / "1")) == without_wall_clock(rows(tmp_path / "2"))
     with np.load(tmp_path / "1" / "checkpoint.npz") as one, np.load(tmp_path / "2" / "checkpoint.npz") as two:
@@ -59,7 +59,7 @@ def test_the_number_of_threads_changes_no_number(tmp_path):
 def test_threads_set_after_tensorflow_started_stay_as_they_were_with_a_note(capsys):
     import tensorflow as tf
 
-    from derl_rnn.threads import use_threads
+    from derl_rnn.cpu import use_threads
 
     tf.constant(1.0) + 1.0  # TensorFlow has started (the suite's conftest gave it 1 thread of each)
     use_threads(3)
@@ -67,6 +67,20 @@ def test_threads_set_after_tensorflow_started_stay_as_they_were_with_a_note(caps
     assert tf.config.threading.get_inter_op_parallelism_threads() == 1
     use_threads(1)
     assert capsys.readouterr().err == ""
+
+
+def test_cores_confine_every_thread_of_the_process():
+    from derl_rnn.cpu import use_cores
+
+    threads = lambda: [int(t) for t in os.listdir("/proc/self/task")]  # noqa: E731
+    before = {t: os.sched_getaffinity(t) for t in threads()}
+    try:
+        core = min(before[os.getpid()])
+        use_cores(str(core))
+        assert {frozenset(os.sched_getaffinity(t)) for t in before if t in threads()} == {frozenset({core})}
+    finally:
+        for t, cores in before.items():
+            os.sched_setaffinity(t, cores)
 
 
 def test_saved_policy_loads_without_the_trainer(tmp_path):

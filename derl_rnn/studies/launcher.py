@@ -26,6 +26,7 @@ import contextlib
 import dataclasses
 import importlib.util
 import os
+import queue
 import re
 import shutil
 import signal
@@ -59,7 +60,11 @@ def plan(spec: RunSpec, root: str) -> list[str] | None:
     if checkpoint.is_run(run_dir):
         if checkpoint.read_info(run_dir)["step"] >= total:  # the checkpoint, not the log, says done
             return None
-        more = [] if checkpoint.read_config(run_dir).total_steps >= total else ["--total-steps", str(total)]
+        saved = checkpoint.read_config(run_dir)
+        more = [] if saved.total_steps >= total else ["--total-steps", str(total)]
+        for name in ("threads", "cores"):  # where it computes now
+            if getattr(saved, name) != getattr(spec.config, name):
+                more += [f"--{name}", str(getattr(spec.config, name))]
         return ["--resume", run_dir, *more]
     if os.path.exists(run_dir):  # killed before its first checkpoint
         shutil.rmtree(run_dir)
@@ -71,12 +76,13 @@ STOP_SUFFIX = ".stop"
 RUN = [sys.executable, "-m", "derl_rnn.run"]
 
 
-def thread_env(cpus: int | None) -> dict[str, str]:
-    """The environment that sizes a run's TensorFlow thread pools (and OpenMP's) to ``cpus``, read
-    when TensorFlow starts; empty for None (TensorFlow takes every core it sees)."""
-    if cpus is None:
-        return {}
-    return dict.fromkeys(("TF_NUM_INTRAOP_THREADS", "TF_NUM_INTEROP_THREADS", "OMP_NUM_THREADS"), str(cpus))
+def with_cpus(spec: RunSpec, cpus: int | None, cores: list[int] | None = None) -> RunSpec:
+    """``spec`` with ``cpus`` TensorFlow threads (None: its own ``--threads``) and, unless it names
+    its own, on ``cores``."""
+    cfg = spec.config if cpus is None else dataclasses.replace(spec.config, threads=cpus)
+    if cores and not cfg.cores:
+        cfg = dataclasses.replace(cfg, cores=",".join(map(str, cores)))
+    return dataclasses.replace(spec, config=cfg)
 
 
 def request_stop(root: str, name: str) -> None:
@@ -117,11 +123,13 @@ def launch(
     env: Mapping[str, str] | None = None,
 ) -> dict[str, int]:
     """Bring every run of ``specs`` to its total -> exit status by run name (0 for runs already
-    finished). Prints one line per run. ``backend`` "local": ``workers`` processes at a time;
-    "ray": one trial of ``cpus_per_trial`` CPUs (default 1) per run on the Ray cluster at
-    ``address`` ('' = the one ``ray start`` left on this machine, else a new local one; "auto";
-    host:port), ``workers`` unused. ``cpus_per_trial`` also sizes each run's TensorFlow thread
-    pools; ``env`` adds to each run's environment."""
+    finished). Prints one line per run. ``backend`` "local": ``workers`` processes at a time,
+    each on cores of its own where the machine has enough (``--cores``; not runs with env
+    workers, which need cores beside the trainer's); "ray": one trial of ``cpus_per_trial`` CPUs
+    (default 1) per run on the Ray cluster at ``address`` ('' = the one ``ray start`` left on
+    this machine, else a new local one; "auto"; host:port), ``workers`` unused.
+    ``cpus_per_trial`` also sets each run's ``--threads`` (default: the run's own) and the cores
+    of a local run; ``env`` adds to each run's environment."""
     if backend not in BACKENDS:
         raise ValueError(f"backend {backend!r} is unknown; choose from {', '.join(BACKENDS)}")
     names = [s.name for s in specs]
@@ -152,21 +160,40 @@ def launch(
     cpus = cpus_per_trial or (1 if backend == "ray" else None)
     # XLA's compiled programs in ROOT/xla_cache: a sweep's seeds and resumes compile once
     cache = with_cache({"TF_XLA_FLAGS": os.environ.get("TF_XLA_FLAGS", "")}, os.path.join(root, XLA_CACHE))
-    run_env = {**thread_env(cpus), **cache, **(env or {})}
+    run_env = {**({"OMP_NUM_THREADS": str(cpus)} if cpus else {}), **cache, **(env or {})}
     if todo and backend == "ray":
         from derl_rnn.studies import ray_backend
 
-        ray_backend.launch(todo, root, address, cpus, run_env, report)
+        ray_backend.launch([with_cpus(s, cpus) for s in todo], root, address, cpus, run_env, report)
     elif todo:
-        _local(todo, root, workers, run_env, report)
+        _local(todo, root, workers, cpus, run_env, report)
     return {name: status[name] for name in names}
 
 
 def _local(
-    specs: list[RunSpec], root: str, workers: int, env: Mapping[str, str], report: Callable[[str, bool, int], None]
+    specs: list[RunSpec],
+    root: str,
+    workers: int,
+    cpus: int | None,
+    env: Mapping[str, str],
+    report: Callable[[str, bool, int], None],
 ) -> None:
+    """``workers`` runs at a time; each takes a block of ``cpus`` (or 1) free cores while it trains,
+    where every run at a time can have one."""
+    usable, size = sorted(os.sched_getaffinity(0)), cpus or 1
+    blocks: queue.SimpleQueue[list[int] | None] = queue.SimpleQueue()
+    for i in range(workers):
+        blocks.put(usable[i * size : (i + 1) * size] if workers * size <= len(usable) else None)
+
+    def one(spec: RunSpec) -> tuple[bool, int]:
+        cores = blocks.get()
+        try:
+            return train(with_cpus(spec, cpus, None if spec.config.env_workers else cores), root, env)
+        finally:
+            blocks.put(cores)
+
     with concurrent.futures.ThreadPoolExecutor(max(1, workers)) as pool:
-        futures = {pool.submit(train, spec, root, env): spec.name for spec in specs}
+        futures = {pool.submit(one, spec): spec.name for spec in specs}
         for done in concurrent.futures.as_completed(futures):
             report(futures[done], *done.result())
 
