@@ -33,6 +33,8 @@ def use_cores(cores: str) -> None:
     wanted = parse_cores(cores)
     if not wanted:
         return
+    if not hasattr(os, "sched_setaffinity"):
+        raise ValueError(f"--cores {cores} needs Linux (this OS has no os.sched_setaffinity); leave it out")
     usable = os.sched_getaffinity(0)
     if not wanted <= usable:
         raise ValueError(f"--cores {cores}: this process may run on cores {','.join(map(str, sorted(usable)))} only")

@@ -180,7 +180,8 @@ def _local(
 ) -> None:
     """``workers`` runs at a time; each takes a block of ``cpus`` (or 1) free cores while it trains,
     where every run at a time can have one."""
-    usable, size = sorted(os.sched_getaffinity(0)), cpus or 1
+    usable = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []  # [] off Linux
+    size = cpus or 1
     blocks: queue.SimpleQueue[list[int] | None] = queue.SimpleQueue()
     for i in range(workers):
         blocks.put(usable[i * size : (i + 1) * size] if workers * size <= len(usable) else None)
