@@ -73,9 +73,13 @@ def measure(policy: str, num_envs: int, setup: str, env: str, repeats: int, extr
         runner = trainer.runner
         runner.reset(seed=0)
 
+        learning = []  # per training iteration: its time less its own rollout's (the update and the save)
+
         def train():
-            trainer.iterate()
+            start = time.perf_counter()
+            metrics, _ = trainer.iterate()
             trainer.save()
+            learning.append(time.perf_counter() - start - metrics["rollout_s"])
 
         t = time.perf_counter()
         train()  # compiles everything: the first update's time is mostly XLA's
@@ -88,7 +92,7 @@ def measure(policy: str, num_envs: int, setup: str, env: str, repeats: int, extr
             "first": first,
         }
         out["rollout_s"] = n / out["rollout"]
-        out["update_s"] = n / out["train"] - out["rollout_s"]  # per update: training time less the rollout's
+        out["update_s"] = statistics.median(learning[1:])  # without the first, compiling one
         trainer.envs.close()
     return out
 
