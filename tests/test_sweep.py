@@ -117,4 +117,5 @@ def test_parallel_local_runs_get_cores_of_their_own_where_there_are_enough(monke
     assert set(given) == {"0", "1", ""} and given.count("") == 1  # the run with env workers is not pinned
     given.clear()
     launcher._local(specs[:2], str(tmp_path), 2, 2, {}, lambda *a: None)  # 2 runs of 2 cores on 2: the OS's
-    assert given == ["", ""]
+    launcher._local(specs[:2], str(tmp_path), 1, None, {}, lambda *a: None)  # 1 run on 2 cores: the OS's too
+    assert given == ["", "", "", ""]

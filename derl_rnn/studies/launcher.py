@@ -124,8 +124,8 @@ def launch(
 ) -> dict[str, int]:
     """Bring every run of ``specs`` to its total -> exit status by run name (0 for runs already
     finished). Prints one line per run. ``backend`` "local": ``workers`` processes at a time,
-    each on cores of its own where the machine has enough (``--cores``; not runs with env
-    workers, which need cores beside the trainer's); "ray": one trial of ``cpus_per_trial`` CPUs
+    each on cores of its own where together they fill the machine (``--cores``; not runs with
+    env workers, which need cores beside the trainer's); "ray": one trial of ``cpus_per_trial`` CPUs
     (default 1) per run on the Ray cluster at ``address`` ('' = the one ``ray start`` left on
     this machine, else a new local one; "auto"; host:port), ``workers`` unused.
     ``cpus_per_trial`` also sets each run's ``--threads`` (default: the run's own) and the cores
@@ -178,13 +178,14 @@ def _local(
     env: Mapping[str, str],
     report: Callable[[str, bool, int], None],
 ) -> None:
-    """``workers`` runs at a time; each takes a block of ``cpus`` (or 1) free cores while it trains,
-    where every run at a time can have one."""
+    """``workers`` runs at a time. Where they fill the usable cores exactly (``cpus``, or 1, each),
+    each takes a block of its own while it trains; with fewer runs than cores the OS places them,
+    since another launcher may be using the rest."""
     usable = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []  # [] off Linux
     size = cpus or 1
     blocks: queue.SimpleQueue[list[int] | None] = queue.SimpleQueue()
     for i in range(workers):
-        blocks.put(usable[i * size : (i + 1) * size] if workers * size <= len(usable) else None)
+        blocks.put(usable[i * size : (i + 1) * size] if workers * size == len(usable) else None)
 
     def one(spec: RunSpec) -> tuple[bool, int]:
         cores = blocks.get()
