@@ -20,9 +20,10 @@ def parse_cores(cores: str) -> set[int]:
     """'0' or '2,3' -> the core numbers; '' -> none (no pinning)."""
     try:
         parsed = {int(c) for c in cores.split(",") if c.strip()}
+        valid = min(parsed, default=0) >= 0
     except ValueError:
-        parsed = {-1}
-    if min(parsed, default=0) < 0:
+        valid = False
+    if not valid:
         raise ValueError(f"--cores {cores!r} is not a comma-separated list of core numbers (0, 1, ...)")
     return parsed
 
