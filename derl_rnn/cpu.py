@@ -28,6 +28,13 @@ def parse_cores(cores: str) -> set[int]:
     return parsed
 
 
+def usable_cores() -> list[int]:
+    """The cores this process may run on (off Linux, where that is not known: all of them)."""
+    if hasattr(os, "sched_getaffinity"):
+        return sorted(os.sched_getaffinity(0))
+    return list(range(os.cpu_count() or 1))
+
+
 def use_cores(cores: str) -> None:
     """Confine every thread of this process, and every thread and process it starts later, to
     ``cores`` ('' leaves them where the OS puts them)."""
@@ -36,8 +43,8 @@ def use_cores(cores: str) -> None:
         return
     if not hasattr(os, "sched_setaffinity"):
         raise ValueError(f"--cores {cores} needs Linux (this OS has no os.sched_setaffinity); leave it out")
-    usable = os.sched_getaffinity(0)
-    if not wanted <= usable:
+    usable = usable_cores()
+    if not wanted <= set(usable):
         raise ValueError(f"--cores {cores}: this process may run on cores {','.join(map(str, sorted(usable)))} only")
     for thread in os.listdir("/proc/self/task"):  # a thread's affinity is its own; new ones inherit it
         with contextlib.suppress(ProcessLookupError):  # it ended meanwhile

@@ -30,6 +30,7 @@ from typing import Any, NamedTuple, Protocol
 import gymnasium as gym
 import numpy as np
 
+from derl_rnn.cpu import usable_cores
 from derl_rnn.envs import make_env, make_vec_env
 
 # A process that blocks on its socket for longer than a few tenths of a millisecond is slow to
@@ -155,7 +156,7 @@ class WorkerEnvs:
         # the worker imports derl_rnn from where this process did, installed or not
         root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
         env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [root, os.environ.get("PYTHONPATH")]))}
-        cores = len(os.sched_getaffinity(0))
+        cores = len(usable_cores())
         self.spin = SPIN_S if workers < cores else 0.0  # else spinning takes turns
         if workers >= cores:
             fewer = "0" if cores == 1 else f"0 to {cores - 1}"

@@ -40,6 +40,7 @@ from derl_rnn import checkpoint
 from derl_rnn.cli import Parser, positive_int, to_argv
 from derl_rnn.compile_cache import with_cache
 from derl_rnn.config import TrainConfig
+from derl_rnn.cpu import usable_cores
 
 XLA_CACHE = "xla_cache"  # ROOT/xla_cache: XLA's compiled programs, shared by the sweep's runs
 
@@ -181,7 +182,7 @@ def _local(
     """``workers`` runs at a time. Where they fill the usable cores exactly (``cpus``, or 1, each),
     each takes a block of its own while it trains; with fewer runs than cores the OS places them,
     since another launcher may be using the rest."""
-    usable = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []  # [] off Linux
+    usable = usable_cores() if hasattr(os, "sched_setaffinity") else []  # runs are pinned on Linux only
     size = cpus or 1
     blocks: queue.SimpleQueue[list[int] | None] = queue.SimpleQueue()
     for i in range(workers):
