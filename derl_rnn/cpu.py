@@ -15,6 +15,8 @@ import contextlib
 import os
 import sys
 
+CAN_PIN = hasattr(os, "sched_setaffinity")  # Linux only
+
 
 def parse_cores(cores: str) -> set[int]:
     """'0' or '2,3' -> the core numbers; '' -> none (no pinning)."""
@@ -41,7 +43,7 @@ def use_cores(cores: str) -> None:
     wanted = parse_cores(cores)
     if not wanted:
         return
-    if not hasattr(os, "sched_setaffinity"):
+    if not CAN_PIN:
         raise ValueError(f"--cores {cores} needs Linux (this OS has no os.sched_setaffinity); leave it out")
     usable = usable_cores()
     if not wanted <= set(usable):

@@ -64,12 +64,13 @@ class Runner:
             ended = done & live
             self.episodes += [(float(r), int(n)) for r, n in zip(s.episode_return[ended], s.episode_length[ended])]
             if self.policy.has_critic and s.truncated.any():  # bootstrapped from after the loop
-                # final observations normalised with the statistics from before this step's
+                # normalised before this step's observations move the statistics, as the policy saw its episode
                 self.truncations.append((t, self.obs_norm(s.final_obs), next_state.copy(), s.truncated))
             reward = self.reward_scaler(s.reward, done)
-            for key, x in zip(KEYS, (obs, state, action, logp, value, reward, s.terminated, s.truncated)):
+            step = dict(obs=obs, state=state, action=action, logp=logp, value=value, reward=reward, valid=live)
+            step.update(terminated=s.terminated, truncated=s.truncated)
+            for key, x in step.items():
                 self.stored[key][t] = x
-            self.stored["valid"][t] = live
             return self.obs_norm(s.obs, update=True), done
         except BaseException as e:  # TensorFlow would turn it into an error of its own
             self.error = e

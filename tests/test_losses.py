@@ -121,11 +121,10 @@ def test_minibatches_cover_every_sequence_once_per_epoch_with_padding_spread_thi
 
 def test_a_smaller_last_rollout_reuses_the_compiled_shape_with_the_same_real_minibatches():
     from derl_rnn.algs.ppo import minibatch_indices
+    from tests.helpers import trainer
 
     small, large = (minibatch_indices(31, 4, 2, np.random.default_rng(5), size) for size in (8, 32))
     assert [list(row[row < 31]) for row in small] == [list(row[row < 31]) for row in large]
-    from tests.helpers import trainer
-
     t = trainer("--env", "CartPole-v1", "--num-envs", "4", "--steps-per-env", "16", "--minibatches", "4")
     t.runner.reset(seed=0)
     shapes = []

@@ -24,6 +24,7 @@ from derl_rnn import trajectory
 from derl_rnn.algs import Algorithm, batch_signature, check_shapes, masked_mean, policy_terms
 from derl_rnn.config import PPOConfig
 from derl_rnn.data import Rollout, SequenceBatch
+from derl_rnn.policy import ActorCritic
 
 
 def ppo_loss(
@@ -100,7 +101,7 @@ class PPO(Algorithm):
     metrics = ("policy_loss", "value_loss", "entropy", "approx_kl", "clip_frac", "grad_norm")
     cfg: PPOConfig
 
-    def __init__(self, policy, cfg: PPOConfig):
+    def __init__(self, policy: ActorCritic, cfg: PPOConfig):
         super().__init__(policy, cfg)
         self.size = 0  # the largest minibatch size compiled so far
 

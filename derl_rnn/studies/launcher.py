@@ -40,7 +40,7 @@ from derl_rnn import checkpoint
 from derl_rnn.cli import Parser, positive_int, to_argv
 from derl_rnn.compile_cache import with_cache
 from derl_rnn.config import TrainConfig
-from derl_rnn.cpu import usable_cores
+from derl_rnn.cpu import CAN_PIN, usable_cores
 
 XLA_CACHE = "xla_cache"  # ROOT/xla_cache: XLA's compiled programs, shared by the sweep's runs
 
@@ -182,7 +182,7 @@ def _local(
     """``workers`` runs at a time. Where they fill the usable cores exactly (``cpus``, or 1, each),
     each takes a block of its own while it trains; with fewer runs than cores the OS places them,
     since another launcher may be using the rest."""
-    usable = usable_cores() if hasattr(os, "sched_setaffinity") else []  # runs are pinned on Linux only
+    usable = usable_cores() if CAN_PIN else []
     size = cpus or 1
     blocks: queue.SimpleQueue[list[int] | None] = queue.SimpleQueue()
     for i in range(workers):
