@@ -2,18 +2,18 @@
 
 A vector step of N envs is the policy's act call and then the envs' step, and the two
 depend on each other: the act needs the envs' observations, the envs need its actions.
-With ``--env-workers K`` the envs are split into K contiguous groups, each a gymnasium
-``SyncVectorEnv`` in a worker process of its own. The runner still makes one act call for
+With ``--env-workers K`` the envs are split into K contiguous groups, each stepped by a
+worker process of its own (``vec_env.SerialEnvs``). The runner still makes one act call for
 all envs, then sends each group its actions, and the groups step at the same time on other
 cores, away from TensorFlow's. Nothing the policy sees changes: the same envs with the same
 seeds and the same actions, so the rollout is bit-for-bit the in-process one. (Not one act
 call per group, to act on one group while another steps: each call costs more than stepping
 its envs, and XLA's floats change with the batch size.)
 
-Without workers the envs are one group in this process (gymnasium's ``SyncVectorEnv``, or
-its ``AsyncVectorEnv`` with ``--asynchronous``), stepped as soon as its actions are sent.
-Either way a step comes back as a ``VecStep``: the episode statistics and final
-observations that gymnasium returns in its info dict, as plain arrays.
+Without workers the envs are one group in this process (``SerialEnvs``, or gymnasium's
+``AsyncVectorEnv`` with ``--asynchronous``), stepped as soon as its actions are sent.
+Either way a step comes back as a ``VecStep``: with the episode statistics and final
+observations as plain arrays.
 """
 
 from __future__ import annotations
@@ -25,47 +25,19 @@ import subprocess
 import sys
 import time
 from multiprocessing.connection import Connection
-from typing import Any, NamedTuple, Protocol
+from typing import Any, Protocol
 
 import gymnasium as gym
 import numpy as np
 
 from derl_rnn.cpu import usable_cores
 from derl_rnn.envs import make_env, make_vec_env
+from derl_rnn.vec_env import SerialEnvs, VecStep
 
 # A process that blocks on its socket for longer than a few tenths of a millisecond is slow to
 # wake on this kind of virtual machine, slower than the env step it waits for; so each side
 # polls for up to this long first, where every process has a core of its own.
 SPIN_S = 0.002
-
-
-class VecStep(NamedTuple):
-    """What ``n`` envs return for one step of theirs."""
-
-    obs: np.ndarray  # (n, D) next observations: a new episode's first where one ended
-    reward: np.ndarray  # (n,) the env's reward (the training reward, with --reward)
-    terminated: np.ndarray  # (n,) bool
-    truncated: np.ndarray  # (n,) bool
-    episode_return: np.ndarray  # (n,) the env's own return of an episode that ended here, else 0
-    episode_length: np.ndarray  # (n,) its length, else 0
-    final_obs: np.ndarray  # (n, D) the last observation of an episode that ended here, else zeros
-
-    @classmethod
-    def from_gymnasium(cls, obs, reward, terminated, truncated, info: dict) -> VecStep:
-        """A SAME_STEP-autoreset vector env's step: its episode statistics come from the
-        ``RecordEpisodeStatistics`` that ``make_env`` wraps innermost."""
-        n = len(obs)
-        ret, length, final_obs = np.zeros(n), np.zeros(n, np.int64), np.zeros_like(obs)
-        if "final_info" in info:
-            ended = info["final_info"]["_episode"]
-            ret[ended] = info["final_info"]["episode"]["r"][ended]
-            length[ended] = info["final_info"]["episode"]["l"][ended]
-            final_obs[ended] = np.stack(info["final_obs"][ended])
-        return cls(obs, reward, terminated, truncated, ret, length, final_obs)
-
-    @classmethod
-    def concat(cls, parts: list[VecStep]) -> VecStep:
-        return parts[0] if len(parts) == 1 else cls(*(np.concatenate(f) for f in zip(*parts)))
 
 
 class EnvGroups(Protocol):
@@ -87,7 +59,7 @@ class EnvGroups(Protocol):
 
 
 class LocalEnvs:
-    """All envs as one group in this process."""
+    """A gymnasium vector env as one group in this process (``--asynchronous true``)."""
 
     def __init__(self, envs: gym.vector.VectorEnv):
         self.envs, self.num_envs = envs, envs.num_envs
@@ -121,7 +93,7 @@ def serve(fd: int) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the trainer's: it needs its envs until it stops
     conn = Connection(fd)
     num_envs, spin, env_kwargs = conn.recv()
-    envs = make_vec_env(num_envs=num_envs, **env_kwargs)
+    envs = SerialEnvs(num_envs, **env_kwargs)
     try:
         while True:
             _spin(conn, spin)
@@ -129,7 +101,11 @@ def serve(fd: int) -> None:
             if command == "close":
                 break
             try:
-                out = VecStep.from_gymnasium(*envs.step(arg)) if command == "step" else envs.reset(seed=arg)[0]
+                if command == "step":
+                    envs.send(0, arg)
+                    out = envs.receive(0)
+                else:
+                    out = envs.reset(seed=arg)
                 conn.send((True, out))
             except Exception as e:  # the parent raises it, naming the worker
                 conn.send((False, f"{type(e).__name__}: {e}"))
@@ -180,8 +156,8 @@ class WorkerEnvs:
 
     def reset(self, seed: int | None = None) -> np.ndarray:
         """Env i gets seed + i, as in one gymnasium vector env."""
-        for conn, (lo, hi) in zip(self.conns, self.groups):
-            conn.send(("reset", None if seed is None else [seed + i for i in range(lo, hi)]))
+        for conn, (lo, _) in zip(self.conns, self.groups):
+            conn.send(("reset", None if seed is None else seed + lo))
         return np.concatenate([self._answer(g) for g in range(len(self.groups))])
 
     def send(self, group: int, actions: np.ndarray) -> None:
@@ -238,4 +214,6 @@ def make_env_groups(
         return EnvPoolEnvs(env_id, num_envs, **env_kwargs)
     if workers:
         return WorkerEnvs(num_envs, workers, env_id=env_id, **env_kwargs)
-    return LocalEnvs(make_vec_env(env_id, num_envs, asynchronous, **env_kwargs))
+    if asynchronous:
+        return LocalEnvs(make_vec_env(env_id, num_envs, asynchronous, **env_kwargs))
+    return SerialEnvs(num_envs, env_id=env_id, **env_kwargs)

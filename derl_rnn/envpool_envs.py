@@ -18,8 +18,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from derl_rnn.env_groups import VecStep
 from derl_rnn.envs import make_env, observation_mask, report_reward
+from derl_rnn.vec_env import VecStep
 
 
 class EnvPoolEnvs:

@@ -1,0 +1,39 @@
+"""SerialEnvs against gymnasium's SyncVectorEnv: the same steps, bit for bit."""
+
+import numpy as np
+import pytest
+
+import tests.toy_envs  # noqa: F401  (registers the Countdown envs)
+from derl_rnn.envs import make_vec_env
+from derl_rnn.vec_env import SerialEnvs, VecStep
+
+
+@pytest.mark.parametrize(
+    "env_kwargs",
+    [
+        {"env_id": "InvertedPendulum-v5"},
+        {"env_id": "InvertedPendulum-v5", "mask_obs": [1, 3], "reward": "cartpole-report"},
+        {"env_id": "CartPole-v1"},
+        {"env_id": "tests.toy_envs:CountdownTrunc-v0"},
+    ],
+)
+def test_serial_envs_step_as_gymnasiums_sync_vector_env(env_kwargs):
+    n = 3
+    ours, theirs = SerialEnvs(n, **env_kwargs), make_vec_env(num_envs=n, **env_kwargs)
+    np.testing.assert_array_equal(ours.reset(seed=7), theirs.reset(seed=7)[0])
+    space = theirs.action_space
+    space.seed(1)
+    ended = 0
+    for t in range(300):
+        actions = space.sample()
+        if t == 150:  # a reset without a seed carries on each env's own generator
+            np.testing.assert_array_equal(ours.reset(), theirs.reset()[0])
+        ours.send(0, actions)
+        got, want = ours.receive(0), VecStep.from_gymnasium(*theirs.step(actions))
+        for field, a, b in zip(VecStep._fields, got, want):
+            assert a.dtype == b.dtype, field
+            np.testing.assert_array_equal(a, b, err_msg=field)
+        ended += int((got.terminated | got.truncated).sum())
+    assert ended >= 10  # episodes ended, and the envs reset, on the way
+    ours.close()
+    theirs.close()
