@@ -13,7 +13,6 @@ from collections.abc import Callable, Sequence
 import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode
-from gymnasium.wrappers.utils import RunningMeanStd
 
 REWARDS = ("env", "cartpole-report")
 
@@ -87,12 +86,32 @@ def make_vec_env(env_id: str, num_envs: int, asynchronous: bool = False, **env_k
     return cls([make] * num_envs, autoreset_mode=AutoresetMode.SAME_STEP)
 
 
+class RunningMoments:
+    """The running mean and variance of a stream of batches: gymnasium's ``RunningMeanStd``, with
+    the same float64 arithmetic bit for bit (``tests/test_envs.py``), but without the layers of
+    ``np.mean`` and ``np.var`` around the sums, which cost most of its time; it runs twice per
+    vector step."""
+
+    def __init__(self, shape: tuple = ()):
+        self.mean, self.var, self.count = np.zeros(shape), np.ones(shape), 1e-4
+
+    def update(self, x: np.ndarray) -> None:
+        n = x.shape[0]
+        batch_mean = np.add.reduce(x, axis=0) / n
+        centred = x - batch_mean
+        batch_var = np.add.reduce(centred * centred, axis=0) / n
+        delta, total = batch_mean - self.mean, self.count + n
+        self.mean = self.mean + delta * n / total
+        self.var = (self.var * self.count + batch_var * n + np.square(delta) * self.count * n / total) / total
+        self.count = total
+
+
 class ObsNormalizer:
     """Running mean/std normalisation whose statistics travel with the checkpoint."""
 
     def __init__(self, shape: tuple, enabled: bool = True, clip: float = 10.0):
         self.enabled, self.clip = enabled, clip
-        self.rms = RunningMeanStd(shape=shape)
+        self.rms = RunningMoments(shape)
 
     def __call__(self, obs: np.ndarray, update: bool = False) -> np.ndarray:
         if not self.enabled:
@@ -118,7 +137,7 @@ class RewardScaler:
 
     def __init__(self, num_envs: int, gamma: float, enabled: bool = False):
         self.enabled, self.gamma = enabled, gamma
-        self.rms = RunningMeanStd(shape=())
+        self.rms = RunningMoments()
         self.ret = np.zeros(num_envs)
 
     def __call__(self, reward: np.ndarray, done: np.ndarray) -> np.ndarray:
@@ -137,9 +156,9 @@ class RewardScaler:
         self.ret = np.array(state["ret"])
 
 
-def _rms_state(rms: RunningMeanStd) -> dict:
+def _rms_state(rms: RunningMoments) -> dict:
     return {"mean": rms.mean, "var": rms.var, "count": np.float64(rms.count)}
 
 
-def _rms_load(rms: RunningMeanStd, state: dict) -> None:
+def _rms_load(rms: RunningMoments, state: dict) -> None:
     rms.mean, rms.var, rms.count = np.array(state["mean"]), np.array(state["var"]), float(state["count"])

@@ -10,6 +10,9 @@ arrays, so that the graph's loop holds no more than the act step and the state i
 
 from __future__ import annotations
 
+import ctypes
+import threading
+
 import gymnasium as gym
 import numpy as np
 import tensorflow as tf
@@ -22,6 +25,19 @@ from derl_rnn.vec_env import VecStep
 
 # what the rollout stores at every step, in this order
 KEYS = ("obs", "state", "action", "logp", "value", "reward", "terminated", "truncated", "final_value", "valid")
+
+
+_threads_kept: set[int] = set()
+
+
+def keep_thread_state() -> None:
+    """TensorFlow runs a ``numpy_function`` on a thread of its own, which it gives a Python thread
+    state on entry and takes it back from on return (``PyGILState_Ensure`` and ``_Release``); one
+    more ``Ensure``, never released, keeps the state for the thread's life, so that later calls
+    skip making and freeing it. Call it from inside the function."""
+    if threading.get_ident() not in _threads_kept:
+        _threads_kept.add(threading.get_ident())
+        ctypes.pythonapi.PyGILState_Ensure()
 
 
 class Runner:
@@ -56,6 +72,7 @@ class Runner:
         step's inputs and outputs, which it stores. Each group of envs is sent its actions before
         any is received, so groups in worker processes step at the same time. -> (next
         observations, normalised; done)."""
+        keep_thread_state()
         try:
             env_action = action if self.low is None else np.clip(action, self.low, self.high)
             for g, (lo, hi) in enumerate(self.envs.groups):

@@ -3,7 +3,7 @@ one after another in this process.
 
 ``SerialEnvs`` is what gymnasium's ``SyncVectorEnv`` does in SAME_STEP autoreset mode (env i
 seeded with seed + i, an ended env reset at once, its last observation kept), with the same
-numbers bit for bit (``tests/test_vec_env.py``), but it writes each step straight into the
+numbers bit for bit (``tests/test_envs.py``), but it writes each step straight into the
 arrays of a ``VecStep``. ``SyncVectorEnv`` merges every env's info dict into batched ones and
 copies its outputs, and the runner would then take the episode statistics and final
 observations out of those dicts again; that bookkeeping cost about a third of the envs' step.

@@ -1,10 +1,12 @@
-"""SerialEnvs against gymnasium's SyncVectorEnv: the same steps, bit for bit."""
+"""The envs' own parts against gymnasium's, bit for bit: SerialEnvs against SyncVectorEnv,
+RunningMoments against RunningMeanStd."""
 
 import numpy as np
 import pytest
+from gymnasium.wrappers.utils import RunningMeanStd
 
 import tests.toy_envs  # noqa: F401  (registers the Countdown envs)
-from derl_rnn.envs import make_vec_env
+from derl_rnn.envs import RunningMoments, make_vec_env
 from derl_rnn.vec_env import SerialEnvs, VecStep
 
 
@@ -37,3 +39,17 @@ def test_serial_envs_step_as_gymnasiums_sync_vector_env(env_kwargs):
     assert ended >= 10  # episodes ended, and the envs reset, on the way
     ours.close()
     theirs.close()
+
+
+@pytest.mark.parametrize("shape, dtype", [((4,), np.float64), ((), np.float64), ((3,), np.float32)])
+def test_running_moments_are_gymnasiums_running_mean_std(shape, dtype):
+    rng = np.random.default_rng(0)
+    ours, theirs = RunningMoments(shape), RunningMeanStd(shape=shape)
+    for _ in range(2000):
+        x = (rng.normal(size=(8, *shape)) * rng.uniform(0, 100) + rng.uniform(-50, 50)).astype(dtype)
+        ours.update(x)
+        theirs.update(x)
+        np.testing.assert_array_equal(ours.mean, theirs.mean)
+        np.testing.assert_array_equal(ours.var, theirs.var)
+        assert ours.count == theirs.count
+    assert ours.mean.dtype == theirs.mean.dtype == np.float64
