@@ -3,7 +3,9 @@
 Each row's raw rate is its simulator stepped with random actions in this process: gymnasium's
 ``SyncVectorEnv``, or EnvPool's own pool for the ``envpool`` rows. The rollout and training
 rates of that (policy, envs, ``--workers`` entry) are measured right after it, so the ratios
-rollout/raw and training/raw are what to compare across machines. Each figure is the median
+rollout/raw and training/raw are what to compare across machines. "serial/s" is the raw rate
+of the runner's own in-process stepper (``vec_env.SerialEnvs``), which skips the vector env's
+info dicts and copies. Each figure is the median
 over ``--repeats`` timings, after a first update whose time (mostly compiling) is printed on
 its own.
 
@@ -29,6 +31,7 @@ import_tensorflow()  # before the imports below load it, so without TensorFlow's
 from derl_rnn.cli import parse_config  # noqa: E402
 from derl_rnn.envs import make_vec_env  # noqa: E402
 from derl_rnn.trainer import Trainer  # noqa: E402
+from derl_rnn.vec_env import SerialEnvs  # noqa: E402
 
 
 def median_rate(fn, steps: int, repeats: int) -> float:
@@ -40,22 +43,24 @@ def median_rate(fn, steps: int, repeats: int) -> float:
     return steps / statistics.median(times)
 
 
-def raw_rate(env: str, num_envs: int, repeats: int, envpool: bool = False) -> float:
-    """Random actions straight into gymnasium's SyncVectorEnv, or into EnvPool's own pool."""
-    if envpool:
+def raw_rate(env: str, num_envs: int, repeats: int, stepper: str = "gymnasium") -> float:
+    """Random actions straight into gymnasium's SyncVectorEnv, SerialEnvs ("serial") or EnvPool's own pool."""
+    if stepper == "envpool":
         import envpool as ep
 
         envs = ep.make(env, env_type="gymnasium", num_envs=num_envs, seed=0)
     else:
-        envs = make_vec_env(env, num_envs)
+        envs = SerialEnvs(num_envs, env_id=env) if stepper == "serial" else make_vec_env(env, num_envs)
     envs.reset()
-    single = getattr(envs, "single_action_space", envs.action_space)  # EnvPool's action_space is one env's
+    # EnvPool's action_space is one env's
+    single = envs.single_action_space if hasattr(envs, "single_action_space") else envs.action_space
     actions = [np.stack([single.sample() for _ in range(num_envs)]) for _ in range(64)]
     steps_per_env = 2048 // num_envs
+    step = (lambda a: envs.send(0, a)) if stepper == "serial" else envs.step
 
     def raw():
         for i in range(steps_per_env):
-            envs.step(actions[i % 64])
+            step(actions[i % 64])
 
     rate = median_rate(raw, steps_per_env * num_envs, repeats)
     envs.close()
@@ -109,16 +114,18 @@ def main() -> None:
     p.add_argument("--extra", default="", help="more derl_rnn.run flags, e.g. '--solver euler'")
     a = p.parse_args()
     print(
-        f"{'policy':8}{'envs':>5}{'workers':>8}{'raw/s':>10}{'rollout/s':>11}{'train/s':>10}{'rollout/raw':>13}"
+        f"{'policy':8}{'envs':>5}{'workers':>8}{'raw/s':>10}{'serial/s':>10}{'rollout/s':>11}{'train/s':>10}{'rollout/raw':>13}"
         f"{'train/raw':>11}{'first update s':>16}{'rollout s':>11}{'update s':>10}"
     )
     for policy in a.policies.split(","):
         for n in map(int, a.envs.split(",")):
             for workers in (w for w in a.workers.split(",") if w == "envpool" or int(w) <= n):
-                raw = raw_rate(a.env, n, a.repeats, envpool=workers == "envpool")  # each against its own simulator
+                envpool = workers == "envpool"
+                raw = raw_rate(a.env, n, a.repeats, "envpool" if envpool else "gymnasium")  # each against its own
+                serial = float("nan") if envpool else raw_rate(a.env, n, a.repeats, "serial")
                 r = measure(policy, n, workers, a.env, a.repeats, a.extra.split())
                 print(
-                    f"{policy:8}{n:>5}{workers:>8}{raw:>10,.0f}{r['rollout']:>11,.0f}{r['train']:>10,.0f}"
+                    f"{policy:8}{n:>5}{workers:>8}{raw:>10,.0f}{serial:>10,.0f}{r['rollout']:>11,.0f}{r['train']:>10,.0f}"
                     f"{r['rollout'] / raw:>13.2f}{r['train'] / raw:>11.2f}{r['first']:>16.1f}"
                     f"{r['rollout_s']:>11.3f}{r['update_s']:>10.3f}",
                     flush=True,
