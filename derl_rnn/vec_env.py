@@ -6,7 +6,7 @@ seeded with seed + i, an ended env reset at once, its last observation kept), wi
 numbers bit for bit (``tests/test_envs.py``), but it writes each step straight into the
 arrays of a ``VecStep``. ``SyncVectorEnv`` merges every env's info dict into batched ones and
 copies its outputs, and the runner would then take the episode statistics and final
-observations out of those dicts again; that bookkeeping cost about a third of the envs' step.
+observations out of those dicts again; that bookkeeping is a large share of the envs' step.
 """
 
 from __future__ import annotations
