@@ -215,5 +215,5 @@ def make_env_groups(
     if workers:
         return WorkerEnvs(num_envs, workers, env_id=env_id, **env_kwargs)
     if asynchronous:
-        return LocalEnvs(make_vec_env(env_id, num_envs, asynchronous, **env_kwargs))
+        return LocalEnvs(make_vec_env(env_id, num_envs, asynchronous=True, **env_kwargs))
     return SerialEnvs(num_envs, env_id=env_id, **env_kwargs)
