@@ -1,4 +1,5 @@
-"""One-file checkpoints, written atomically: a kill during a save leaves the previous one intact.
+"""The checkpoint file, an npz written atomically: a kill during a save leaves the previous one
+intact. Where a run keeps its checkpoints is ``derl_rnn.run_folder``'s.
 
 A checkpoint holds the policy's weights, the optimizer's state, the observation and
 reward normalisation statistics, the step counters and every RNG's state, so a
@@ -8,24 +9,11 @@ resumed run continues where it stopped and an evaluation runs the trained policy
 from __future__ import annotations
 
 import json
-import os
-import shutil
 import zipfile
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-from derl_rnn.config import TrainConfig, from_dict
 from derl_rnn.files import replace_atomically
-
-if TYPE_CHECKING:  # imported inside load_policy: reading a checkpoint's info needs no TensorFlow
-    from derl_rnn.envs import ObsNormalizer
-    from derl_rnn.policy import ActorCritic
-
-CHECKPOINT = "checkpoint.npz"
-CONFIG = "config.json"
-HISTORY = "checkpoints"  # with --keep-checkpoints: RUN_DIR/checkpoints/step-N.npz, copies of past checkpoints
-
 
 FORMAT = 2  # 1 (no "format" entry): weights keyed by position; 2: by variable path
 
@@ -40,48 +28,19 @@ def named(variables: list, what: str) -> dict[str, object]:
     return by_path
 
 
-def save(run_dir: str, policy, optimizer, info: dict, arrays: dict[str, dict]) -> None:
+def save(path: str, policy, optimizer, info: dict, arrays: dict[str, dict]) -> None:
     """``info`` is JSON (counters, numpy RNG state); ``arrays`` maps a group name to arrays."""
     data = {f"policy/{k}": v.numpy() for k, v in named(policy.weights, "policy").items()}
     data.update({f"optimizer/{k}": v.numpy() for k, v in named(optimizer.variables, "optimizer").items()})
     data.update({f"{group}/{k}": np.asarray(v) for group, d in arrays.items() for k, v in d.items()})
     data["info"] = np.array(json.dumps(info))
     data["format"] = np.array(FORMAT)
-    with replace_atomically(os.path.join(run_dir, CHECKPOINT), "wb") as f:
+    with replace_atomically(path, "wb") as f:
         np.savez(f, **data)
 
 
-def path_of(run_dir: str, step: int | None = None) -> str:
-    """The latest checkpoint, or the one kept at ``step`` (a ValueError listing those kept, if none)."""
-    if step is None:
-        return os.path.join(run_dir, CHECKPOINT)
-    path = os.path.join(run_dir, HISTORY, f"step-{step}.npz")
-    if not os.path.isfile(path):
-        kept = ", ".join(map(str, kept_steps(run_dir))) or "none (train with --keep-checkpoints)"
-        raise ValueError(f"{run_dir!r} has no checkpoint kept at step {step}; kept: {kept}")
-    return path
-
-
-def kept_steps(run_dir: str) -> list[int]:
-    """The steps of the checkpoints kept in ``RUN_DIR/checkpoints``, in order."""
-    folder = os.path.join(run_dir, HISTORY)
-    names = os.listdir(folder) if os.path.isdir(folder) else []
-    return sorted(int(n[5:-4]) for n in names if n.startswith("step-") and n.endswith(".npz") and n[5:-4].isdigit())
-
-
-def keep(run_dir: str, step: int) -> None:
-    """Copy the latest checkpoint to ``checkpoints/step-STEP.npz``."""
-    os.makedirs(os.path.join(run_dir, HISTORY), exist_ok=True)
-    with (
-        open(path_of(run_dir), "rb") as src,
-        replace_atomically(os.path.join(run_dir, HISTORY, f"step-{step}.npz"), "wb") as dst,
-    ):
-        shutil.copyfileobj(src, dst)
-
-
-def _read(run_dir: str, step: int | None = None) -> dict[str, np.ndarray]:
+def _read(path: str) -> dict[str, np.ndarray]:
     """Every array of the checkpoint; a truncated or foreign file is a ValueError naming it."""
-    path = path_of(run_dir, step)
     try:
         with np.load(path) as f:
             data = {k: f[k] for k in f.files}
@@ -112,10 +71,10 @@ def _assign(variables: list, data: dict[str, np.ndarray], prefix: str, path: str
         v.assign(stored[key])
 
 
-def load(run_dir: str, policy, optimizer=None, step: int | None = None) -> tuple[dict, dict[str, dict]]:
-    """Restore weights (and optimizer state) in place from the latest checkpoint or the one kept at
-    ``step``; return (info, arrays by group)."""
-    data, path = _read(run_dir, step), path_of(run_dir, step)
+def load(path: str, policy, optimizer=None) -> tuple[dict, dict[str, dict]]:
+    """Restore weights (and optimizer state) in place from the checkpoint at ``path``; return
+    (info, arrays by group)."""
+    data = _read(path)
     if int(data.get("format", 1)) > FORMAT:
         raise ValueError(f"{path} has format {int(data['format'])}; this derl_rnn reads up to {FORMAT}: upgrade it")
     _assign(policy.weights, data, "policy", path)
@@ -129,47 +88,6 @@ def load(run_dir: str, policy, optimizer=None, step: int | None = None) -> tuple
     return json.loads(str(data["info"])), groups
 
 
-def read_info(run_dir: str) -> dict:
-    """The last checkpoint's counters (step, update, ...), without building a policy."""
-    return json.loads(str(_read(run_dir)["info"]))
-
-
-def is_run(run_dir: str) -> bool:
-    """A folder with a config and a checkpoint: one that can be resumed or evaluated."""
-    return all(os.path.isfile(os.path.join(run_dir, f)) for f in (CONFIG, CHECKPOINT))
-
-
-def is_started(run_dir: str) -> bool:
-    """A folder with a config: a run, or one stopped before its first checkpoint."""
-    return os.path.isfile(os.path.join(run_dir, CONFIG))
-
-
-def read_config(run_dir: str) -> TrainConfig:
-    """The run's config; a ``config.json`` of an earlier version gets the new fields' defaults."""
-    path = os.path.join(run_dir, CONFIG)
-    try:
-        with open(path) as f:
-            values = json.load(f)
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise ValueError(f"{path} cannot be read as JSON ({type(e).__name__}: {e})") from None
-    if not isinstance(values, dict):
-        raise ValueError(f"{path} holds a {type(values).__name__}, not a config")
-    return from_dict(values, source=path)
-
-
-def load_policy(run_dir: str, step: int | None = None) -> tuple[ActorCritic, ObsNormalizer, TrainConfig]:
-    """A saved policy with its normalisation (the latest, or the one kept at ``step``), for evaluation
-    without the trainer: returns (policy, obs_normalizer, config)."""
-    from derl_rnn.envs import EnvSpec, ObsNormalizer, make_env
-    from derl_rnn.policy import build_policy
-
-    if not is_run(run_dir):
-        raise ValueError(f"{run_dir!r} is not a run folder (it needs {CONFIG} and {CHECKPOINT})")
-    cfg = read_config(run_dir)
-    env = make_env(EnvSpec.of(cfg))
-    policy = build_policy(cfg, env.observation_space, env.action_space)
-    env.close()
-    _, groups = load(run_dir, policy, step=step)
-    obs_norm = ObsNormalizer(policy.parts, enabled=cfg.norm_obs)
-    obs_norm.load(groups.get("obs_norm", {}))  # none saved: no Box part
-    return policy, obs_norm, cfg
+def read_info(path: str) -> dict:
+    """The checkpoint's counters (step, update, ...), without building a policy."""
+    return json.loads(str(_read(path)["info"]))

@@ -132,7 +132,7 @@ def parse_config(argv: list[str], prog: str = "python -m derl_rnn.run") -> tuple
 def _parse_resume(argv: list[str], prog: str, run_dir: str) -> tuple[TrainConfig, set[str], str]:
     """``--resume RUN_DIR``: the saved config, with new values of its ``RESUME_MAY_CHANGE`` settings
     if given; any other setting given must equal the saved one (a run cannot change what it is halfway)."""
-    from derl_rnn.checkpoint import CONFIG, is_run, is_started, read_config, read_info
+    from derl_rnn.run_folder import CONFIG, is_run, is_started, read_config, saved_step
 
     error = Parser(prog=prog).error
     if not is_started(run_dir):
@@ -157,7 +157,7 @@ def _parse_resume(argv: list[str], prog: str, run_dir: str) -> tuple[TrainConfig
         error(f"--{changed[0].replace('_', '-')} cannot change when resuming; only {allowed} can")
     try:
         cfg = dataclasses.replace(saved, **{name: getattr(args, name) for name in may_change if name in given})
-        step = read_info(run_dir)["step"] if is_run(run_dir) else 0
+        step = saved_step(run_dir) if is_run(run_dir) else 0
     except ValueError as e:
         error(str(e))
     if cfg.total_steps < step:

@@ -24,7 +24,7 @@ from derl_rnn.cpu import parse_cores
 from derl_rnn.presets import PRESETS
 
 # Names of the choices, here so that the command line can check them before TensorFlow loads;
-# derl_rnn.cells and derl_rnn.envs implement exactly these.
+# derl_rnn.cells and derl_rnn.envs.make implement exactly these.
 ODE_CELLS = ("ltc", "ltc_tanh", "ltc_centred", "ctrnn", "node", "rnnode")
 CELL_KINDS = ("gru", "lstm", "cfc", *ODE_CELLS)  # cfc: closed-form continuous-time, no solver
 POLICY_KINDS = ("mlp", *CELL_KINDS)

@@ -27,7 +27,7 @@ class ActionDistribution:
     """``dist(params, log_std)`` and the deterministic ``mode(params)`` of one action space."""
 
     def __init__(self, space: gym.Space):
-        self.kind = action_kind(space)
+        self.space, self.kind = space, action_kind(space)
         self.nvec = [int(n) for n in space.nvec] if self.kind == "multidiscrete" else []
 
     def _component_logits(self, params: tf.Tensor) -> tf.Tensor:

@@ -40,14 +40,13 @@ def main(argv: list[str] | None = None) -> int:
     if args.render:
         os.environ.setdefault("MUJOCO_GL", "egl")  # headless; read when mujoco is first imported
     prog = "python -m derl_rnn.evaluate"
-    from derl_rnn.checkpoint import is_run  # no TensorFlow yet: a bad folder fails fast
     from derl_rnn.quiet import import_tensorflow
+    from derl_rnn.run_folder import require_run  # no TensorFlow yet: a bad folder fails fast
 
-    if not is_run(args.run_dir):
-        print(
-            f"{prog}: error: {args.run_dir!r} is not a run folder (it needs config.json and checkpoint.npz)",
-            file=sys.stderr,
-        )
+    try:
+        require_run(args.run_dir)
+    except ValueError as e:
+        print(f"{prog}: error: {e}", file=sys.stderr)
         return 2
     import_tensorflow()
     from derl_rnn.analysis.agent import Agent

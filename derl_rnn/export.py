@@ -2,11 +2,11 @@
 
 A controller, a robot or another language should be able to run a trained policy with
 TensorFlow alone (or ONNX Runtime, or LiteRT), without this package, its config or the
-checkpoint's statistics. The SavedModel holds the actor and everything the evaluation
-``Agent`` does around it, frozen: observation masking (``--mask-obs``), normalisation with
-the checkpoint's running statistics, one deterministic step (the mean, or the argmax of a
-discrete policy) and clipping to the action space. Its two functions, also its signatures
-(which name the outputs):
+checkpoint's statistics. The SavedModel holds the actor and everything around it that the
+evaluation ``Agent`` does too (``actor_step.ActorStep``), frozen: observation masking
+(``--mask-obs``), normalisation with the checkpoint's running statistics, one deterministic
+step (the mean, or the argmax of a discrete policy) and clipping to the action space. Its two
+functions, also its signatures (which name the outputs):
 
     initial_state(batch_size: int32 scalar) -> state: float32 [batch, S], zeros
     step(obs: [batch, ...], state: float32 [batch, S])
@@ -15,7 +15,7 @@ discrete policy) and clipping to the action space. Its two functions, also its s
 
 ``obs`` is the env's raw observation, in its own dtype: a float32 array, an integer for a
 Discrete space, uint8 pixels; for a Dict or Tuple space a dict of its parts keyed by path (as
-``spaces.FlatObs`` flattens it), which the signature ``step`` takes as inputs ``obs_KEY``.
+``envs.wrappers.FlatObs`` flattens it), which the signature ``step`` takes as inputs ``obs_KEY``.
 The state is the actor's inner state alone (S =
 ``policy.actor.state_size``): GRU h, LSTM [h | c], an ODE cell's or the CfC's x; an MLP carries
 one zero it never reads, so every policy has the same interface. The critic is dropped:
@@ -43,7 +43,7 @@ from derl_rnn.config import ODE_CELLS, SOLVERS
 if TYPE_CHECKING:  # TensorFlow loads only once the input is checked
     import tensorflow as tf
 
-    from derl_rnn.analysis.agent import Agent
+    from derl_rnn.actor_step import ActorStep
 
 PROG = "python -m derl_rnn.export"
 ONNX_FILE = "model.onnx"
@@ -51,39 +51,13 @@ ONNX_OPSET = 17
 EXPORTABLE_SOLVERS = tuple(s for s in SOLVERS if s != "dopri")
 
 
-def exported_module(agent: Agent) -> tf.Module:
-    """A ``tf.Module`` with ``initial_state(batch_size)`` and ``step(obs, state) -> (action, next_state)``,
-    acting as ``agent.act`` does with ``deterministic=True``, for a batch."""
-    import numpy as np
+def exported_module(step: ActorStep) -> tf.Module:
+    """A ``tf.Module`` with ``initial_state(batch_size)`` and ``step(obs, state) -> (action, next_state)``:
+    ``step.actor`` for a batch."""
     import tensorflow as tf
 
-    policy, obs_norm, space = agent.policy, agent.obs_norm, agent.action_space
+    policy = step.policy
     size = max(policy.actor.state_size, 1)
-    obs_spec = policy.obs_spec(None)
-    start = np.asarray(getattr(space, "start", 0), np.int32)
-
-    def normalise(key: str, x: tf.Tensor) -> tf.Tensor:
-        if key not in obs_norm.rms:  # images and integer parts pass as they are
-            return x
-        if not obs_norm.enabled:
-            return tf.cast(x, tf.float32)
-        mean, std = (m.astype(np.float32) for m in obs_norm.moments(key))  # numpy: constants inside the graph
-        return tf.clip_by_value((tf.cast(x, tf.float32) - mean) / std, -obs_norm.clip, obs_norm.clip)
-
-    def step(obs, state):
-        if agent.masked:  # the env the run trained on hides these entries
-            keep = np.ones(policy.obs_dim, np.float32)
-            keep[agent.masked] = 0.0
-            obs = tf.cast(obs, tf.float32) * keep
-        obs = {k: normalise(k, v) for k, v in obs.items()} if isinstance(obs, dict) else normalise("", obs)
-        params, next_state = policy.actor_step(obs, state)
-        action = policy.mode(params)
-        if policy.action.kind == "box":
-            action = tf.clip_by_value(action, space.low, space.high)
-        elif policy.action.kind != "multibinary" and np.any(start):
-            action = action + start
-        return action, next_state
-
     module = tf.Module(name="policy")
     trained = policy.encoder.weights + policy.actor.weights + policy.pi_head.weights
     module.weights = [v.value for v in trained]  # tracked, so saved
@@ -93,7 +67,9 @@ def exported_module(agent: Agent) -> tf.Module:
         autograph=False,
     )
     module.step = tf.function(
-        step, input_signature=[obs_spec, tf.TensorSpec((None, size), tf.float32, name="state")], autograph=False
+        step.actor,
+        input_signature=[policy.obs_spec(None), tf.TensorSpec((None, size), tf.float32, name="state")],
+        autograph=False,
     )
     return module
 
@@ -129,10 +105,9 @@ def signatures(module: tf.Module) -> dict[str, tf.types.experimental.Polymorphic
 def export(run_dir: str, out_dir: str, onnx: bool = False) -> None:
     """Write the SavedModel (and ``model.onnx``) into ``out_dir``, which must not exist or be empty.
     Raises ValueError (one line) for bad input, before anything is written."""
-    from derl_rnn.checkpoint import is_run, read_config
+    from derl_rnn.run_folder import read_config, require_run
 
-    if not is_run(run_dir):
-        raise ValueError(f"{run_dir!r} is not a run folder (it needs config.json and checkpoint.npz)")
+    require_run(run_dir)
     if os.path.exists(out_dir) and not (os.path.isdir(out_dir) and not os.listdir(out_dir)):
         raise ValueError(f"OUT_DIR {out_dir!r} exists and is not an empty folder; give a new or empty one")
     cfg = read_config(run_dir)
@@ -148,9 +123,11 @@ def export(run_dir: str, out_dir: str, onnx: bool = False) -> None:
             raise ValueError('--onnx needs tf2onnx: pip install -e ".[onnx]"') from None
     import tensorflow as tf
 
-    from derl_rnn.analysis.agent import Agent
+    from derl_rnn.actor_step import ActorStep, load_policy
+    from derl_rnn.envs.spec import EnvSpec
 
-    module = exported_module(Agent.load(run_dir))
+    policy, obs_norm, _ = load_policy(run_dir)
+    module = exported_module(ActorStep(policy, obs_norm, EnvSpec.of(cfg)))
     parent, name = os.path.split(os.path.abspath(out_dir))
     os.makedirs(parent, exist_ok=True)
     tmp = tempfile.mkdtemp(prefix=f".{name}-", dir=parent)  # renamed into place once complete

@@ -17,7 +17,7 @@ PROG = "python -m derl_rnn.run"
 
 def where_to_go_on(trainer) -> str:
     """What the user types next, from what the run folder holds now."""
-    from derl_rnn.checkpoint import is_started
+    from derl_rnn.run_folder import is_started
 
     again = f"{PROG} --resume {trainer.run_dir}"
     if not is_started(trainer.run_dir):
@@ -30,7 +30,8 @@ def where_to_go_on(trainer) -> str:
 def main(argv: list[str] | None = None) -> int:
     cfg, _, resume = parse_config(sys.argv[1:] if argv is None else argv, PROG)
     import_tensorflow()
-    from derl_rnn.trainer import Trainer, new_run_dir
+    from derl_rnn.run_folder import new_run_dir
+    from derl_rnn.trainer import Trainer
 
     try:
         run_dir = resume or new_run_dir(cfg)

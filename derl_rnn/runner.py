@@ -17,11 +17,11 @@ import numpy as np
 import tensorflow as tf
 
 from derl_rnn.data import Rollout
-from derl_rnn.env_groups import EnvGroups
-from derl_rnn.envs import ObsNormalizer, RewardScaler
+from derl_rnn.envs.groups import EnvGroups
+from derl_rnn.envs.normalizers import ObsNormalizer, RewardScaler
+from derl_rnn.envs.serial import VecStep
 from derl_rnn.policy import ActorCritic
 from derl_rnn.spaces import allocate, map_obs, put, to_env
-from derl_rnn.vec_env import VecStep
 
 # what the rollout stores at every step, in this order
 KEYS = ("obs", "state", "action", "logp", "value", "reward", "terminated", "truncated", "final_value", "valid")

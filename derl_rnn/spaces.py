@@ -1,7 +1,7 @@
 """Which gymnasium spaces a policy can take, and the shape observations and actions have on the way.
 
 An observation is one array (any single space) or a flat dict of arrays (a ``Dict`` or ``Tuple``
-space, flattened by ``FlatObs`` into its leaves, keyed by their path: ``image``, ``0``,
+space, flattened by ``envs.wrappers.FlatObs`` into its leaves, keyed by their path: ``image``, ``0``,
 ``goal.pos``). Each leaf is an ``ObsPart`` of one kind:
 
 - ``box``: a float ``Box`` of any rank, running-normalised, flattened before the cell;
@@ -18,7 +18,7 @@ leaf. Nothing here imports TensorFlow: env worker processes use it too.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
@@ -60,7 +60,7 @@ def is_image(space: gym.Space) -> bool:
     )
 
 
-def _part(space: gym.Space, where: str) -> ObsPart:
+def obs_part(space: gym.Space, where: str) -> ObsPart:
     if is_image(space):
         return ObsPart("image", space.shape, np.dtype(np.uint8))
     if isinstance(space, gym.spaces.Box):
@@ -76,10 +76,10 @@ def _part(space: gym.Space, where: str) -> ObsPart:
 
 
 def obs_parts(space: gym.Space) -> ObsPart | dict[str, ObsPart]:
-    """The parts of an observation space as ``make_env`` gives it (a leaf, or ``FlatObs``'s Dict)."""
+    """The parts of an observation space as ``envs.make_env`` gives it (a leaf, or ``FlatObs``'s Dict)."""
     if isinstance(space, gym.spaces.Dict):
-        return {key: _part(s, f"observation part {key!r}") for key, s in space.spaces.items()}
-    return _part(space, "the observation")
+        return {key: obs_part(s, f"observation part {key!r}") for key, s in space.spaces.items()}
+    return obs_part(space, "the observation")
 
 
 def flat_leaves(space: gym.Space, prefix: str = "") -> dict[str, gym.Space]:
@@ -91,94 +91,6 @@ def flat_leaves(space: gym.Space, prefix: str = "") -> dict[str, gym.Space]:
             leaves.update(flat_leaves(sub, f"{prefix}{key}."))
         return dict(sorted(leaves.items())) if not prefix else leaves
     return {prefix[:-1]: space}
-
-
-def _flatten(obs: Any, prefix: str = "") -> dict[str, Any]:
-    if isinstance(obs, dict):
-        items: Any = obs.items()
-    elif isinstance(obs, tuple):
-        items = enumerate(obs)
-    else:
-        return {prefix[:-1]: obs}
-    out: dict[str, Any] = {}
-    for key, sub in items:
-        out.update(_flatten(sub, f"{prefix}{key}."))
-    return out
-
-
-class FlatObs(gym.ObservationWrapper):
-    """A Dict or Tuple observation as a flat dict of its leaves (keyed by path), less ``drop``.
-    A leaf that no policy can encode (gymnasium's ``Text``, MiniGrid's mission) is refused by
-    name here, with the flag that leaves it out."""
-
-    def __init__(self, env: gym.Env, drop: Sequence[str] = ()):
-        super().__init__(env)
-        leaves = flat_leaves(env.observation_space)
-        unknown = [k for k in drop if k not in leaves]
-        if unknown:
-            raise ValueError(
-                f"--drop-obs {unknown[0]!r} is not a part of the observation; its parts: {', '.join(leaves)}"
-            )
-        self.keys = [k for k in leaves if k not in drop]
-        if not self.keys:
-            raise ValueError(f"--drop-obs {','.join(drop)} leaves nothing of the observation")
-        for key in self.keys:
-            try:
-                _part(leaves[key], f"observation part {key!r}")
-            except ValueError as e:
-                raise ValueError(f"{e}; leave it out with --drop-obs {','.join([*drop, key])}") from None
-        self.observation_space = gym.spaces.Dict({k: leaves[k] for k in self.keys})
-
-    def observation(self, observation: Any) -> dict[str, Any]:
-        flat = _flatten(observation)
-        return {k: flat[k] for k in self.keys}
-
-
-class PreviousActionReward(gym.Wrapper):
-    """Adds the previous action and reward to the observation (``--obs-extras``), as memory
-    baselines commonly do: parts ``prev_action`` (in the action space) and ``prev_reward``
-    (1-d float), beside the env's own parts (a Dict's, or ``obs``). At an episode's first step
-    they hold no action (a Box's zeros, clipped to its bounds; an integer space's lowest value)
-    and 0."""
-
-    def __init__(self, env: gym.Env):
-        super().__init__(env)
-        inner, space = env.observation_space, env.action_space
-        self.structured = isinstance(inner, gym.spaces.Dict)
-        parts = dict(inner.spaces) if self.structured else {"obs": inner}
-        clash = sorted({"prev_action", "prev_reward"} & set(parts))
-        if clash:
-            raise ValueError(f"--obs-extras adds the part {clash[0]!r}, which the observation already has")
-        extras = {"prev_action": space, "prev_reward": gym.spaces.Box(-np.inf, np.inf, (1,), np.float32)}
-        self.observation_space = gym.spaces.Dict({**parts, **extras})
-        box = isinstance(space, gym.spaces.Box)
-        none = np.clip(0.0, space.low, space.high) if box else getattr(space, "start", 0)
-        self.no_action = np.broadcast_to(none, space.shape).astype(space.dtype)
-
-    def _with(self, obs: Any, action: Any, reward: float) -> dict[str, Any]:
-        parts = dict(obs) if self.structured else {"obs": obs}
-        action = np.asarray(action, self.env.action_space.dtype).reshape(self.no_action.shape)
-        return {**parts, "prev_action": action, "prev_reward": np.array([reward], np.float32)}
-
-    def reset(self, **kwargs):
-        obs, info = self.env.reset(**kwargs)
-        return self._with(obs, self.no_action, 0.0), info
-
-    def step(self, action):
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        return self._with(obs, action, reward), reward, terminated, truncated, info
-
-
-def check_flat_options(space: gym.Space, mask_obs: Sequence[int], drop_obs: Sequence[str]) -> None:
-    """``--mask-obs`` hides entries of a 1-d Box; ``--drop-obs`` leaves out parts of a Dict or Tuple."""
-    structured = isinstance(space, (gym.spaces.Dict, gym.spaces.Tuple))
-    if mask_obs and not (isinstance(space, gym.spaces.Box) and len(space.shape) == 1):
-        raise ValueError(
-            f"--mask-obs hides entries of a 1-d Box observation; this env observes {space}"
-            + (": leave parts out with --drop-obs" if structured else "")
-        )
-    if drop_obs and not structured:
-        raise ValueError(f"--drop-obs names parts of a Dict or Tuple observation; this env observes {space}")
 
 
 def allocate(parts: Any, lead: tuple[int, ...], fill: Callable = np.zeros) -> Obs:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import collections
 import dataclasses
-import json
 import os
 import shutil
 import signal
@@ -16,14 +15,15 @@ import keras
 import numpy as np
 import tensorflow as tf
 
-from derl_rnn import checkpoint
+from derl_rnn import checkpoint, run_folder
 from derl_rnn.algs.ppo import PPO
 from derl_rnn.algs.reinforce import Reinforce
 from derl_rnn.config import TrainConfig
 from derl_rnn.cpu import use_cores, use_threads
-from derl_rnn.env_groups import make_env_groups
-from derl_rnn.envs import EnvSpec, ObsNormalizer, RewardScaler
-from derl_rnn.files import remove_temporaries, replace_atomically
+from derl_rnn.envs.groups import make_env_groups
+from derl_rnn.envs.normalizers import ObsNormalizer, RewardScaler
+from derl_rnn.envs.spec import EnvSpec
+from derl_rnn.files import remove_temporaries
 from derl_rnn.logger import Logger, discard_logs
 from derl_rnn.policy import build_policy
 from derl_rnn.runner import Runner
@@ -41,7 +41,7 @@ class Trainer:
         use_cores(cfg.cores)  # first: the threads TensorFlow starts with its first op inherit the cores
         use_threads(cfg.threads)  # and it fixes their number then
         keras.utils.set_random_seed(cfg.seed)
-        self.envs = make_env_groups(EnvSpec.of(cfg), cfg.num_envs, cfg.env_workers, cfg.asynchronous, cfg.envpool)
+        self.envs = make_env_groups(EnvSpec.of(cfg), cfg.num_envs)
         self.policy = build_policy(cfg, self.envs.single_observation_space, self.envs.single_action_space)
         self.alg = ALGORITHMS[cfg.alg](self.policy, cfg)
         self.obs_norm = ObsNormalizer(self.policy.parts, enabled=cfg.norm_obs)
@@ -52,7 +52,7 @@ class Trainer:
         self.step = self.update = 0
         self.saved_step: int | None = None  # the step of the folder's checkpoint; None: it has none
         self.recent = collections.deque(maxlen=20)  # last 20 episodes: (return, length)
-        self.resumed = resume and checkpoint.is_run(run_dir)
+        self.resumed = resume and run_folder.is_run(run_dir)
         if self.resumed:
             self.restore()
             self.saved_step = self.step
@@ -69,13 +69,13 @@ class Trainer:
             "reward_scaler": self.reward_scaler.state(),
             "generator": {"state": self.generator.state.numpy()},
         }
-        checkpoint.save(self.run_dir, self.policy, self.alg.optimizer, info, arrays)
+        checkpoint.save(run_folder.checkpoint_path(self.run_dir), self.policy, self.alg.optimizer, info, arrays)
         every = self.cfg.keep_checkpoints
         if every and self.step // every > (self.saved_step or 0) // every:
-            checkpoint.keep(self.run_dir, self.step)
+            run_folder.keep_checkpoint(self.run_dir, self.step)
 
     def restore(self) -> None:
-        info, arrays = checkpoint.load(self.run_dir, self.policy, self.alg.optimizer)
+        info, arrays = checkpoint.load(run_folder.checkpoint_path(self.run_dir), self.policy, self.alg.optimizer)
         self.step, self.update = info["step"], info["update"]
         self.rng.bit_generator.state = info["rng"]
         self.recent.extend(tuple(e) for e in info["recent"])
@@ -107,13 +107,13 @@ class Trainer:
         ``saved_step`` says where the run can go on from."""
         cfg = self.cfg
         os.makedirs(self.run_dir, exist_ok=True)
-        history = os.path.join(self.run_dir, checkpoint.HISTORY)
+        history = os.path.join(self.run_dir, run_folder.HISTORY)
         remove_temporaries(self.run_dir, history)
         if not self.resumed:  # what a run stopped before its first checkpoint left
             discard_logs(self.run_dir)
             shutil.rmtree(history, ignore_errors=True)
-        if not self.resumed or checkpoint.read_config(self.run_dir) != cfg:
-            write_config(cfg, self.run_dir)
+        if not self.resumed or run_folder.read_config(self.run_dir) != cfg:
+            run_folder.write_config(cfg, self.run_dir)
         print(
             f"run folder: {self.run_dir}  (tensorboard --logdir {os.path.dirname(self.run_dir) or '.'})",
             file=sys.stderr,
@@ -161,34 +161,11 @@ class StopOnInterrupt:
             signal.signal(signal.SIGINT, self.previous)
 
 
-def write_config(cfg: TrainConfig, run_dir: str) -> None:
-    with replace_atomically(os.path.join(run_dir, checkpoint.CONFIG)) as f:
-        json.dump(cfg.to_dict(), f, indent=2)
-
-
-def new_run_dir(cfg: TrainConfig) -> str:
-    """``cfg.logdir/cfg.run_name`` (by default env-alg-policy-sSEED-time); refuses an existing run."""
-    name = (
-        cfg.run_name
-        or f"{cfg.env.replace(':', '_')}-{cfg.alg}-{cfg.policy}-s{cfg.seed}-{time.strftime('%Y%m%d-%H%M%S')}"
-    )
-    run_dir = os.path.join(cfg.logdir, name)
-    if checkpoint.is_run(run_dir):
-        raise ValueError(f"run folder {run_dir!r} already exists; use --resume {run_dir} or another --run-name")
-    parent = run_dir
-    while not os.path.exists(parent):  # the first folder that exists must be one we can write in
-        parent = os.path.dirname(parent) or "."
-    if not os.path.isdir(parent) or not os.access(parent, os.W_OK):
-        what = "is not a folder" if not os.path.isdir(parent) else "cannot be written"
-        raise ValueError(f"--logdir {cfg.logdir!r}: {parent!r} {what}")
-    return run_dir
-
-
 def train(cfg: TrainConfig, resume: str = "") -> str:
     """Train the run ``cfg`` describes (or continue the run folder ``resume``, with ``cfg.total_steps``)
     -> its run folder. The Python twin of ``python -m derl_rnn.run``; raises ValueError on bad input."""
     if resume:
-        cfg = dataclasses.replace(checkpoint.read_config(resume), total_steps=cfg.total_steps)
-    run_dir = resume or new_run_dir(cfg)
+        cfg = dataclasses.replace(run_folder.read_config(resume), total_steps=cfg.total_steps)
+    run_dir = resume or run_folder.new_run_dir(cfg)
     Trainer(cfg, run_dir, resume=bool(resume)).train()
     return run_dir

@@ -26,7 +26,8 @@ import numpy as np
 from derl_rnn.cli import parse_config
 from derl_rnn.config import POLICY_KINDS
 from derl_rnn.export import ONNX_FILE, export
-from derl_rnn.trainer import Trainer, write_config
+from derl_rnn.run_folder import write_config
+from derl_rnn.trainer import Trainer
 
 
 def latency(call: Callable[[], None], calls: int, warmup: int) -> tuple[float, float]:

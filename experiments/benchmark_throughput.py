@@ -4,7 +4,7 @@ Each row's raw rate is its simulator stepped with random actions in this process
 ``SyncVectorEnv``, or EnvPool's own pool for the ``envpool`` rows. The rollout and training
 rates of that (policy, envs, ``--workers`` entry) are measured right after it, so the ratios
 rollout/raw and training/raw are what to compare across machines. "serial/s" is the raw rate
-of the runner's own in-process stepper (``vec_env.SerialEnvs``), which skips the vector env's
+of the runner's own in-process stepper (``envs.serial.SerialEnvs``), which skips the vector env's
 info dicts and copies. Each figure is the median
 over ``--repeats`` timings, after a first update whose time (mostly compiling) is printed on
 its own.
@@ -29,9 +29,10 @@ from derl_rnn.quiet import import_tensorflow
 
 import_tensorflow()  # before the imports below load it, so without TensorFlow's C++ start-up lines
 from derl_rnn.cli import parse_config  # noqa: E402
-from derl_rnn.envs import EnvSpec, make_vec_env  # noqa: E402
+from derl_rnn.envs.make import make_vec_env  # noqa: E402
+from derl_rnn.envs.serial import SerialEnvs  # noqa: E402
+from derl_rnn.envs.spec import EnvSpec  # noqa: E402
 from derl_rnn.trainer import Trainer  # noqa: E402
-from derl_rnn.vec_env import SerialEnvs  # noqa: E402
 
 
 def median_rate(fn, steps: int, repeats: int) -> float:

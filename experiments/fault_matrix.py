@@ -22,7 +22,8 @@ import time
 
 import numpy as np
 
-from derl_rnn import checkpoint
+from derl_rnn import run_folder
+from derl_rnn.actor_step import load_policy
 from derl_rnn.files import TEMP_SUFFIX
 from derl_rnn.logger import read_rows
 
@@ -51,7 +52,7 @@ def run(args: list[str], kill_after: float | None = None) -> int:
 
 def go_on(folder: str, fresh: list[str], kill_after: float | None = None) -> int:
     """What the README says to type after a kill: --resume, or the same command if nothing was written."""
-    return run(["--resume", folder] if checkpoint.is_started(folder) else fresh, kill_after)
+    return run(["--resume", folder] if run_folder.is_started(folder) else fresh, kill_after)
 
 
 def promises_kept(folder: str) -> list[str]:
@@ -59,7 +60,7 @@ def promises_kept(folder: str) -> list[str]:
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
     broken = []
-    if not checkpoint.is_run(folder) or checkpoint.read_info(folder)["step"] != TOTAL:
+    if not run_folder.is_run(folder) or run_folder.saved_step(folder) != TOTAL:
         broken.append("not at its total")
     steps = [int(r["step"]) for r in read_rows(os.path.join(folder, "progress.csv"))]
     if not steps or steps[-1] != TOTAL or steps != sorted(set(steps)):
@@ -73,7 +74,7 @@ def promises_kept(folder: str) -> list[str]:
     if any(name.endswith(TEMP_SUFFIX) for name in os.listdir(folder)):
         broken.append("temporary file left")
     try:
-        checkpoint.load_policy(folder)
+        load_policy(folder)
     except Exception as e:  # noqa: BLE001 - any failure to load is a broken promise, reported
         broken.append(f"checkpoint does not load ({e})")
     return broken
@@ -100,7 +101,7 @@ def disk_full_case(root: str, finished: str, leave: int) -> tuple[str, str]:
         folder = shutil.copytree(finished, os.path.join(disk, "r"))
         with open(os.path.join(disk, "filler"), "wb") as f:
             f.write(b"\0" * max(shutil.disk_usage(disk).free - leave, 0))
-        before = checkpoint.read_info(folder)["step"]
+        before = run_folder.saved_step(folder)
         out = subprocess.run(
             [sys.executable, "-m", "derl_rnn.run", "--resume", folder, "--total-steps", str(2 * TOTAL)],
             capture_output=True,
@@ -110,7 +111,7 @@ def disk_full_case(root: str, finished: str, leave: int) -> tuple[str, str]:
         broken = []
         if out.returncode not in (0, 1) or (out.returncode == 1 and (len(ours) != 1 or "No space" not in ours[0])):
             broken.append(f"exit {out.returncode}: {ours or out.stderr[-300:]}")
-        if checkpoint.read_info(folder)["step"] < before or any(n.endswith(TEMP_SUFFIX) for n in os.listdir(folder)):
+        if run_folder.saved_step(folder) < before or any(n.endswith(TEMP_SUFFIX) for n in os.listdir(folder)):
             broken.append("checkpoint lost or partial file left")
         outcome = "finished" if out.returncode == 0 else ours[0].split(": error: ")[-1][:70] if ours else "?"
         return f"{leave} bytes free", ("kept: " + outcome) if not broken else "; ".join(broken)

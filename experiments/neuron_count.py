@@ -23,8 +23,8 @@ from matplotlib.figure import Figure
 from derl_rnn.analysis.agent import Agent
 from derl_rnn.analysis.failures import failure_rate
 from derl_rnn.analysis.figures import save_figure
-from derl_rnn.checkpoint import kept_steps
 from derl_rnn.cli import positive_int
+from derl_rnn.run_folder import kept_steps
 from derl_rnn.studies import experiment
 
 

@@ -13,7 +13,7 @@ and the drawing of the cell's connections and time constants (fig. 9).
 import os
 import sys
 
-from derl_rnn import checkpoint
+from derl_rnn import run_folder
 from derl_rnn.analysis.activations import plot_activations
 from derl_rnn.analysis.agent import Agent
 from derl_rnn.analysis.cell_drawing import draw_cell
@@ -29,7 +29,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--run-dir", nargs="*", default=[], help="trained runs to draw instead of training two")
     args = p.parse_args(argv)
     for run_dir in args.run_dir:
-        if not checkpoint.is_run(run_dir):
+        if not run_folder.is_run(run_dir):
             p.error(f"--run-dir {run_dir!r} is not a trained run (it needs config.json and checkpoint.npz)")
     root = experiment.root(args, __file__)
     run_dirs = args.run_dir

@@ -8,7 +8,8 @@ import tensorflow as tf
 
 from derl_rnn.cli import parse_config
 from derl_rnn.config import TrainConfig
-from derl_rnn.trainer import Trainer, write_config
+from derl_rnn.run_folder import write_config
+from derl_rnn.trainer import Trainer
 
 
 def config(*flags: str) -> TrainConfig:

@@ -6,7 +6,8 @@ import os
 import numpy as np
 import pytest
 
-from derl_rnn import checkpoint
+from derl_rnn import checkpoint, run_folder
+from derl_rnn.actor_step import load_policy
 from derl_rnn.config import CELL_KINDS
 from tests.helpers import trainer
 
@@ -44,7 +45,7 @@ def test_a_checkpoint_loads_by_name_whatever_order_the_layers_were_built_in(tmp_
     # by position, the critic's GRU kernel would land in the actor's, silently: same shapes
     pairs = zip(source.policy.weights, target.policy.weights)
     assert any(a.path != b.path and a.shape == b.shape for a, b in pairs)
-    checkpoint.load(str(tmp_path), target.policy)
+    checkpoint.load(str(tmp_path / "checkpoint.npz"), target.policy)
     source_by_path = {v.path: v.numpy() for v in source.policy.weights}
     for v in target.policy.weights:
         np.testing.assert_array_equal(v.numpy(), source_by_path[v.path])
@@ -66,7 +67,7 @@ def test_a_checkpoint_of_another_structure_fails_naming_the_array(tmp_path):
     target = trainer(*TINY, "--policy", "gru")
     before = [v.numpy() for v in target.policy.weights]
     with pytest.raises(ValueError, match="does not fit this policy: it holds no policy array 'actor_cell/kernel'"):
-        checkpoint.load(str(tmp_path), target.policy)
+        checkpoint.load(str(tmp_path / "checkpoint.npz"), target.policy)
     assert all(np.array_equal(a, v.numpy()) for a, v in zip(before, target.policy.weights))  # nothing assigned
 
 
@@ -78,7 +79,7 @@ def test_a_position_keyed_checkpoint_of_format_1_still_loads(tmp_path):
     old["obs_norm/count"] = np.array(1.0)
     np.savez(tmp_path / "checkpoint.npz", **old, info=np.array(json.dumps({"step": 64})))
     target = trainer(*TINY, "--policy", "lstm")
-    info, groups = checkpoint.load(str(tmp_path), target.policy, target.alg.optimizer)
+    info, groups = checkpoint.load(str(tmp_path / "checkpoint.npz"), target.policy, target.alg.optimizer)
     assert info["step"] == 64 and "obs_norm" in groups
     for a, b in zip(source.policy.weights, target.policy.weights):
         np.testing.assert_array_equal(a.numpy(), b.numpy())
@@ -88,7 +89,7 @@ def test_a_checkpoint_from_a_newer_format_is_refused(tmp_path):
     data = saved_arrays(tmp_path, "mlp")
     np.savez(tmp_path / "checkpoint.npz", **{**data, "format": np.array(checkpoint.FORMAT + 1)})
     with pytest.raises(ValueError, match="upgrade"):
-        checkpoint.load(str(tmp_path), trainer(*TINY, "--policy", "mlp").policy)
+        checkpoint.load(str(tmp_path / "checkpoint.npz"), trainer(*TINY, "--policy", "mlp").policy)
 
 
 def test_kept_checkpoints_are_evaluated_by_step(tmp_path, capsys):
@@ -99,10 +100,10 @@ def test_kept_checkpoints_are_evaluated_by_step(tmp_path, capsys):
     flags += ["--total-steps", "256", "--keep-checkpoints", "100", "--logdir", str(tmp_path), "--run-name", "r"]
     assert main(flags) == 0
     run_dir = str(tmp_path / "r")
-    assert checkpoint.kept_steps(run_dir) == [128, 256]  # updates of 64 steps: the first ones past 100 and 200
-    early, latest = (checkpoint.load_policy(run_dir, step)[0] for step in (128, None))
+    assert run_folder.kept_steps(run_dir) == [128, 256]  # updates of 64 steps: the first ones past 100 and 200
+    early, latest = (load_policy(run_dir, step)[0] for step in (128, None))
     assert any(not np.array_equal(a.numpy(), b.numpy()) for a, b in zip(early.weights, latest.weights))
-    assert checkpoint.read_info(run_dir)["step"] == 256
+    assert run_folder.saved_step(run_dir) == 256
     capsys.readouterr()
     assert evaluate([run_dir, "--step", "128", "--runs", "1", "--steps", "16"]) == 0
     assert "at step 128" in capsys.readouterr().out

@@ -9,8 +9,8 @@ from tests.helpers import trainer
 
 pytest.importorskip("envpool")
 
-from derl_rnn.envpool_envs import EnvPoolEnvs  # noqa: E402
-from derl_rnn.envs import EnvSpec  # noqa: E402
+from derl_rnn.envs.envpool import EnvPoolEnvs  # noqa: E402
+from derl_rnn.envs.spec import EnvSpec  # noqa: E402
 
 
 def test_steps_are_gymnasiums_for_the_same_state_and_actions():

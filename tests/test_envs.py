@@ -6,8 +6,10 @@ import pytest
 from gymnasium.wrappers.utils import RunningMeanStd
 
 import tests.toy_envs  # noqa: F401  (registers the Countdown envs)
-from derl_rnn.envs import EnvSpec, RunningMoments, make_vec_env
-from derl_rnn.vec_env import SerialEnvs, VecStep
+from derl_rnn.envs.make import make_vec_env
+from derl_rnn.envs.normalizers import RunningMoments
+from derl_rnn.envs.serial import SerialEnvs, VecStep
+from derl_rnn.envs.spec import EnvSpec
 
 
 @pytest.mark.parametrize(

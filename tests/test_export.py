@@ -13,7 +13,7 @@ import pytest
 from derl_rnn.analysis.agent import Agent
 from derl_rnn.config import ODE_CELLS
 from derl_rnn.export import ONNX_FILE, main
-from derl_rnn.trainer import write_config
+from derl_rnn.run_folder import write_config
 from tests.helpers import config, saved_run
 
 STEPS = 1000
@@ -114,9 +114,7 @@ def test_exported_policy_acts_as_the_agent(exported, case):
     run_dir, _, roll = exported[case]
     agent = Agent.load(run_dir)
     actions, states = [], []
-    for obs, done in zip(roll["obs"], roll["done"]):
-        obs = obs.copy()
-        obs[agent.masked] = 0.0  # as the env the run trained on hands it over
+    for obs, done in zip(roll["obs"], roll["done"]):  # raw: the step masks what the run's env hid
         actions.append(agent.act(obs)[0])
         states.append(agent.state[0, : agent.actor_size])
         if done:

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 import tests.toy_envs  # noqa: F401
-from derl_rnn import checkpoint
+from derl_rnn import run_folder
 from derl_rnn.evaluate import main as evaluate
 from derl_rnn.files import KILL_POINT, TEMP_SUFFIX
 from derl_rnn.logger import read_rows
@@ -45,7 +45,7 @@ def steps(run_dir) -> list[int]:
 
 
 def saved_step(run_dir) -> int:
-    return checkpoint.read_info(str(run_dir))["step"]
+    return run_folder.saved_step(str(run_dir))
 
 
 def snapshot(folder) -> dict[str, str]:
@@ -84,7 +84,7 @@ def copy(finished, tmp_path):
 def test_a_run_killed_before_its_first_checkpoint_starts_over(tmp_path):
     folder, again = tmp_path / "r", tmp_path / "again"
     assert run(*new_run(folder), kill_at="checkpoint.npz").returncode == -signal.SIGKILL
-    assert checkpoint.is_started(str(folder)) and not checkpoint.is_run(str(folder))
+    assert run_folder.is_started(str(folder)) and not run_folder.is_run(str(folder))
     shutil.copytree(folder, again)  # the same leftovers, to go on from with the same command
     assert main(["--resume", str(folder)]) == 0
     assert main(new_run(again)) == 0
@@ -113,7 +113,7 @@ def test_a_kill_during_a_resumes_writes_loses_nothing(copy, file):
     assert killed.returncode == -signal.SIGKILL
     after = snapshot(copy)
     assert after["checkpoint.npz"] == before["checkpoint.npz"] and after["progress.csv"] == before["progress.csv"]
-    total = checkpoint.read_config(str(copy)).total_steps  # either the old total or the new one, whole
+    total = run_folder.read_config(str(copy)).total_steps  # either the old total or the new one, whole
     assert total == (2 * STEP if file == "config.json" else 4 * STEP)
     assert main(["--resume", str(copy), "--total-steps", str(4 * STEP)]) == 0
     assert steps(copy) == [STEP, 2 * STEP, 3 * STEP, 4 * STEP]
@@ -125,7 +125,7 @@ def test_ctrl_c_stops_with_a_checkpoint_and_exit_130(tmp_path):
     cmd = [sys.executable, "-m", "derl_rnn.run", *new_run(folder, 2000 * STEP)]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 180
-    while time.time() < deadline and not checkpoint.is_run(str(folder)):
+    while time.time() < deadline and not run_folder.is_run(str(folder)):
         time.sleep(0.1)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)

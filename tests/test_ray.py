@@ -12,7 +12,7 @@ import sys
 
 import pytest
 
-from derl_rnn import checkpoint
+from derl_rnn import run_folder
 from derl_rnn.config import ReinforceConfig
 from derl_rnn.files import KILL_POINT
 from derl_rnn.studies.launcher import RunSpec, launch
@@ -63,7 +63,7 @@ def test_ray_kill_resume_skip_and_two_nodes_then_the_experiment_resumes_on_ray(c
     specs = [acrobot(0, 1000, save_every=1), acrobot(1, 500, save_every=10)]
     killed = launch(specs, root, backend="ray", address=cluster, env={KILL_POINT: "checkpoint.npz:2"})
     assert killed == {"gru-s0": -9, "gru-s1": 0}
-    assert 0 < checkpoint.read_info(os.path.join(root, "gru-s0"))["step"] < 1000
+    assert 0 < run_folder.saved_step(os.path.join(root, "gru-s0")) < 1000
     nodes = []
     for spec in specs:
         with open(os.path.join(root, spec.name + ".log")) as f:
@@ -76,7 +76,7 @@ def test_ray_kill_resume_skip_and_two_nodes_then_the_experiment_resumes_on_ray(c
     capsys.readouterr()
     assert experiment.main(flags) == 0
     assert "gru-s0: resumed, exit 0" in capsys.readouterr().out
-    assert checkpoint.read_info(os.path.join(root, "gru-s0"))["step"] == 1000
+    assert run_folder.saved_step(os.path.join(root, "gru-s0")) == 1000
     assert experiment.main(flags) == 0
     assert "gru-s0: finished, skipped" in capsys.readouterr().out
     assert os.path.getsize(os.path.join(root, "episode_length.png")) > 0

@@ -12,8 +12,11 @@ import pytest
 import tensorflow as tf
 
 import tests.space_envs  # noqa: F401  (registers the envs)
+from derl_rnn.actor_step import ActorStep
 from derl_rnn.analysis.agent import Agent
-from derl_rnn.envs import EnvSpec, ObsNormalizer, make_env
+from derl_rnn.envs.make import make_env
+from derl_rnn.envs.normalizers import ObsNormalizer
+from derl_rnn.envs.spec import EnvSpec
 from derl_rnn.export import ONNX_OPSET, exported_module, signatures
 from derl_rnn.obs_encoder import ObsEncoder
 from derl_rnn.spaces import obs_parts
@@ -113,7 +116,7 @@ def test_the_export_acts_as_the_checkpoint_for_each_kind(trained, kind, tmp_path
         agent.reset()
         want.append(agent.act(obs)[0])
     batch = {k: np.stack([o[k] for o in raw]) for k in raw[0]} if isinstance(raw[0], dict) else np.stack(raw)
-    module = exported_module(agent)
+    module = exported_module(ActorStep(agent.policy, agent.obs_norm, agent.spec))
     tf.saved_model.save(module, str(tmp_path / "model"), signatures=signatures(module))
     loaded = tf.saved_model.load(str(tmp_path / "model"))
     state = loaded.initial_state(len(raw))
@@ -251,9 +254,8 @@ def test_env_kwargs_reach_the_env_and_config_json(tmp_path):
     cfg = config(*QUICK, "--env", ENV + "DiscreteEcho-v0", "--env-kwargs", '{"lag": 2}', "--total-steps", "512")
     assert cfg.env_kwargs == {"lag": 2}
     assert make_env(EnvSpec.of(cfg)).unwrapped.lag == 2
-    from derl_rnn.checkpoint import read_config
     from derl_rnn.cli import to_argv
-    from derl_rnn.trainer import write_config
+    from derl_rnn.run_folder import read_config, write_config
 
     write_config(cfg, str(tmp_path))
     assert read_config(str(tmp_path)) == cfg

@@ -7,7 +7,7 @@ import os
 import numpy as np
 import pytest
 
-from derl_rnn import checkpoint
+from derl_rnn import run_folder
 from derl_rnn.cli import to_argv
 from derl_rnn.config import ReinforceConfig
 from derl_rnn.studies.launcher import RunSpec, launch, plan
@@ -63,7 +63,7 @@ def test_quick_experiment_then_relaunch_skips_then_resumes(tmp_path, capsys):
     for _, iterations, length, at_the_end in rows:  # Acrobot-v1 ends an episode after 500 steps at most
         assert int(iterations) >= 40 and 0 < float(length) <= 500 and 0 < float(at_the_end) <= 500
     run_dir = os.path.join(root, "gru-s0")
-    assert checkpoint.read_info(run_dir)["step"] == 20_000
+    assert run_folder.saved_step(run_dir) == 20_000
     assert os.listdir(os.path.join(root, "xla_cache"))  # the seeds share their compiled programs
     stamp = os.path.getmtime(os.path.join(run_dir, "checkpoint.npz"))
     capsys.readouterr()
@@ -74,7 +74,7 @@ def test_quick_experiment_then_relaunch_skips_then_resumes(tmp_path, capsys):
     # a resumed run keeps its saved config: only the new total matters
     assert launch([RunSpec("gru-s0", ReinforceConfig(total_steps=20500))], root) == {"gru-s0": 0}
     assert "resumed, exit 0" in capsys.readouterr().out
-    assert checkpoint.read_info(run_dir)["step"] == 20_500
+    assert run_folder.saved_step(run_dir) == 20_500
 
 
 def test_launch_flags_reach_the_launcher_and_bad_ones_exit_2(monkeypatch, capsys):

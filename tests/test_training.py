@@ -11,8 +11,8 @@ import time
 import numpy as np
 import pytest
 
-from derl_rnn import checkpoint
-from derl_rnn.checkpoint import load_policy
+from derl_rnn import run_folder
+from derl_rnn.actor_step import load_policy
 from derl_rnn.logger import WALL_CLOCK
 from derl_rnn.run import main
 
@@ -92,7 +92,7 @@ def test_saved_policy_loads_without_the_trainer(tmp_path):
     t = trainer(*TINY, "--policy", "lstm", "--units", "8", run_dir=run_dir)
     t.runner.reset(seed=0)
     t.alg.update(t.alg.prepare(t.runner.collect(32)), 0.0, t.rng)  # weights and stats move off init
-    from derl_rnn.trainer import write_config
+    from derl_rnn.run_folder import write_config
 
     write_config(t.cfg, run_dir)
     t.save()
@@ -114,7 +114,7 @@ def test_resume_after_sigkill_reaches_the_requested_steps_with_a_continuous_curv
         [sys.executable, "-m", "derl_rnn.run", *flags], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
     )
     deadline = time.time() + 120
-    while time.time() < deadline and not (checkpoint.is_run(str(run_dir)) and len(rows(run_dir)) >= 3):
+    while time.time() < deadline and not (run_folder.is_run(str(run_dir)) and len(rows(run_dir)) >= 3):
         time.sleep(0.2)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
@@ -189,4 +189,4 @@ def test_the_python_entry_point_trains_like_the_command_line(tmp_path):
     )
     assert derl_rnn.train(cfg) == str(tmp_path / "py")
     assert without_wall_clock(rows(tmp_path / "py")) == without_wall_clock(rows(tmp_path / "cli"))
-    assert checkpoint.read_config(str(tmp_path / "py")) == cfg
+    assert run_folder.read_config(str(tmp_path / "py")) == cfg

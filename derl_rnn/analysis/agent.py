@@ -1,9 +1,8 @@
-"""A saved policy acting the way it was trained, for every analysis to share.
+"""A saved policy acting in one env at a time, as it was trained, for every analysis to share.
 
-An evaluation that forgets the observation normalisation, feeds the previous
-episode's inner state into a new episode or sends an unclipped action to the
-env measures a different policy from the one that was trained; ``Agent`` does
-those three things in one place, and ``rollout`` records what happens.
+``Agent`` carries the inner state from step to step and zeroes it at a new episode (feeding
+the previous episode's state into a new one measures another policy); each step is the
+frozen ``ActorStep``, as in the export. ``rollout`` records what happens.
 """
 
 from __future__ import annotations
@@ -12,11 +11,13 @@ import gymnasium as gym
 import numpy as np
 import tensorflow as tf
 
-from derl_rnn.checkpoint import load_policy
+from derl_rnn.actor_step import ActorStep, load_policy
 from derl_rnn.config import TrainConfig
-from derl_rnn.envs import EnvSpec, ObsNormalizer, make_env
+from derl_rnn.envs.make import make_env
+from derl_rnn.envs.normalizers import ObsNormalizer
+from derl_rnn.envs.spec import EnvSpec
 from derl_rnn.policy import ActorCritic
-from derl_rnn.spaces import map_obs, to_env
+from derl_rnn.spaces import map_obs
 
 
 class Agent:
@@ -26,15 +27,17 @@ class Agent:
         self, policy: ActorCritic, obs_norm: ObsNormalizer, cfg: TrainConfig, deterministic: bool = True, seed: int = 0
     ):
         self.policy, self.obs_norm, self.cfg = policy, obs_norm, cfg
+        self.spec, self.action_space = EnvSpec.of(cfg), policy.action.space
         self.generator = tf.random.Generator.from_seed(seed)
-        self._act = policy.make_act(self.generator, deterministic=deterministic, jit=False)
-        self.spec = EnvSpec.of(cfg)
-        self.masked = list(self.spec.mask_obs)  # entries the env hides from the policy
-        env = self.make_env()
-        self.action_space = env.action_space
-        env.close()
-        self.to_env = to_env(self.action_space)
+        self._act = self._compiled(self.generator if not deterministic else None)
+        self._probe = self._act if deterministic else self._compiled(None)
         self.state = policy.initial_state(1)
+
+    def _compiled(self, generator: tf.random.Generator | None) -> tf.types.experimental.ConcreteFunction:
+        step = ActorStep(self.policy, self.obs_norm, self.spec, generator)
+        signature = [self.policy.obs_spec(None), tf.TensorSpec((None, self.policy.state_size), tf.float32)]
+        # calling the concrete function skips tf.function's dispatch
+        return tf.function(step, input_signature=signature, autograph=False).get_concrete_function()
 
     @classmethod
     def load(cls, run_dir: str, deterministic: bool = True, seed: int = 0, step: int | None = None) -> Agent:
@@ -60,22 +63,18 @@ class Agent:
     def act(self, raw_obs) -> tuple[np.ndarray | int, float]:
         """One env step's decision on the observation the env gave (an array, or a dict of them)
         -> (the action the env receives, the critic's value)."""
-        obs = self.obs_norm(map_obs(lambda o: np.asarray(o)[None], raw_obs))
-        action, _, value, self.state = self._act(obs, self.state)
-        self.state = self.state.numpy()
-        action = self.to_env(action.numpy())[0]
+        obs = map_obs(lambda o, p: np.asarray(o, p.dtype)[None], raw_obs, self.policy.parts)
+        action, value, state = self._act(obs, self.state)
+        self.state = state.numpy()
+        action = action.numpy()[0]
         return (int(action) if self.policy.discrete else action), float(value.numpy()[0])
 
     def probe(self, raw_obs: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Deterministic response to a batch of raw observations (B, D) from inner states (B, S),
         masked as the env would -> (actions as the env receives them (B, A), values (B,), next
         inner states (B, S))."""
-        raw_obs = np.array(raw_obs, np.float32)
-        raw_obs[:, self.masked] = 0.0
-        params, value, next_state = self.policy.step(
-            tf.constant(self.obs_norm(raw_obs)), tf.constant(state, tf.float32)
-        )
-        action = self.to_env(self.policy.mode(params).numpy())
+        action, value, next_state = self._probe(np.asarray(raw_obs, np.float32), tf.constant(state, tf.float32))
+        action = action.numpy()
         return action.reshape(len(action), -1), value.numpy(), next_state.numpy()
 
 

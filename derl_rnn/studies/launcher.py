@@ -36,7 +36,7 @@ import time
 from collections.abc import Callable, Mapping
 from typing import Any
 
-from derl_rnn import checkpoint
+from derl_rnn import run_folder
 from derl_rnn.cli import Parser, positive_int, to_argv
 from derl_rnn.compile_cache import with_cache
 from derl_rnn.config import TrainConfig
@@ -58,10 +58,10 @@ def plan(spec: RunSpec, root: str) -> list[str] | None:
     """The ``derl_rnn.run`` arguments that bring ``spec`` to its total, or None when it is finished."""
     run_dir = os.path.join(root, spec.name)
     total = spec.config.total_steps
-    if checkpoint.is_run(run_dir):
-        if checkpoint.read_info(run_dir)["step"] >= total:  # the checkpoint, not the log, says done
+    if run_folder.is_run(run_dir):
+        if run_folder.saved_step(run_dir) >= total:
             return None
-        saved = checkpoint.read_config(run_dir)
+        saved = run_folder.read_config(run_dir)
         more = [] if saved.total_steps >= total else ["--total-steps", str(total)]
         for name in ("threads", "cores"):  # where it computes now
             if getattr(saved, name) != getattr(spec.config, name):

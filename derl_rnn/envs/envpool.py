@@ -1,7 +1,7 @@
 """EnvPool's C++ vector envs as the runner's envs: ``--envpool true`` (the ``envpool`` extra).
 
 EnvPool steps its envs on C++ threads, without gymnasium's Python wrappers. Where it
-differs from the gymnasium envs that ``envs.make_env`` builds, this adapter makes it the same:
+differs from the gymnasium envs that ``envs.make.make_env`` builds, this adapter makes it the same:
 
 - It resets an ended env on the *next* step, ignoring that step's action. Here an ended
   env is reset at once (``reset(env_id)``), so every stored step is a real one and the final
@@ -17,8 +17,10 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-from derl_rnn.envs import EnvSpec, make_env, observation_mask, report_reward
-from derl_rnn.vec_env import VecStep
+from derl_rnn.envs.make import make_env, observation_mask
+from derl_rnn.envs.serial import VecStep
+from derl_rnn.envs.spec import EnvSpec
+from derl_rnn.envs.wrappers import report_reward
 
 
 class EnvPoolEnvs:

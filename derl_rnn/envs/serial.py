@@ -16,7 +16,8 @@ from typing import NamedTuple
 import gymnasium as gym
 import numpy as np
 
-from derl_rnn.envs import EnvSpec, make_env
+from derl_rnn.envs.make import make_env
+from derl_rnn.envs.spec import EnvSpec
 from derl_rnn.spaces import Obs, allocate, concat, map_obs, put
 
 

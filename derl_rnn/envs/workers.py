@@ -1,19 +1,11 @@
-"""The runner's envs as groups it sends actions to: in this process, or each group in a worker.
+"""Env worker processes: ``--env-workers K`` splits the runner's envs into K contiguous groups,
+each stepped by a process of its own (``SerialEnvs``), on other cores than TensorFlow's.
 
-A vector step of N envs is the policy's act call and then the envs' step, and the two
-depend on each other: the act needs the envs' observations, the envs need its actions.
-With ``--env-workers K`` the envs are split into K contiguous groups, each stepped by a
-worker process of its own (``vec_env.SerialEnvs``). The runner still makes one act call for
-all envs, then sends each group its actions, and the groups step at the same time on other
-cores, away from TensorFlow's. Nothing the policy sees changes: the same envs with the same
+The runner still makes one act call for all envs, then sends each group its actions, and the
+groups step at the same time. Nothing the policy sees changes: the same envs with the same
 seeds and the same actions, so the rollout is bit-for-bit the in-process one. (Not one act
 call per group, to act on one group while another steps: each call costs more than stepping
 its envs, and XLA's floats change with the batch size.)
-
-Without workers the envs are one group in this process (``SerialEnvs``, or gymnasium's
-``AsyncVectorEnv`` with ``--asynchronous``), stepped as soon as its actions are sent.
-Either way a step comes back as a ``VecStep``: with the episode statistics and final
-observations as plain arrays.
 """
 
 from __future__ import annotations
@@ -25,60 +17,20 @@ import subprocess
 import sys
 import time
 from multiprocessing.connection import Connection
-from typing import Any, Protocol
+from typing import Any
 
-import gymnasium as gym
 import numpy as np
 
 from derl_rnn.cpu import usable_cores
-from derl_rnn.envs import EnvSpec, make_env, make_vec_env
+from derl_rnn.envs.make import make_env
+from derl_rnn.envs.serial import SerialEnvs, VecStep
+from derl_rnn.envs.spec import EnvSpec
 from derl_rnn.spaces import Obs, concat
-from derl_rnn.vec_env import SerialEnvs, VecStep
 
 # A process that blocks on its socket for longer than a few tenths of a millisecond is slow to
 # wake on this kind of virtual machine, slower than the env step it waits for; so each side
 # polls for up to this long first, where every process has a core of its own.
 SPIN_S = 0.002
-
-
-class EnvGroups(Protocol):
-    """What the runner needs of its envs: ``groups`` are (first, end) env indices, stepped by
-    ``send`` and collected by ``receive`` one group at a time."""
-
-    num_envs: int
-    groups: list[tuple[int, int]]
-    single_observation_space: gym.Space
-    single_action_space: gym.Space
-
-    def reset(self, seed: int | None = None) -> Obs: ...
-
-    def send(self, group: int, actions: np.ndarray) -> None: ...
-
-    def receive(self, group: int) -> VecStep: ...
-
-    def close(self) -> None: ...
-
-
-class LocalEnvs:
-    """A gymnasium vector env as one group in this process (``--asynchronous true``)."""
-
-    def __init__(self, envs: gym.vector.VectorEnv):
-        self.envs, self.num_envs = envs, envs.num_envs
-        self.single_observation_space = envs.single_observation_space
-        self.single_action_space = envs.single_action_space
-        self.groups = [(0, self.num_envs)]
-
-    def reset(self, seed: int | None = None) -> Obs:
-        return self.envs.reset(seed=seed)[0]
-
-    def send(self, group: int, actions: np.ndarray) -> None:
-        self._stepped = VecStep.from_gymnasium(*self.envs.step(actions))
-
-    def receive(self, group: int) -> VecStep:
-        return self._stepped
-
-    def close(self) -> None:
-        self.envs.close()
 
 
 def _spin(conn: Connection, seconds: float) -> None:
@@ -117,14 +69,15 @@ def serve(fd: int) -> None:
 
 
 class WorkerEnvs:
-    """The envs in ``workers`` contiguous groups, each stepped by a worker process.
+    """The envs in ``spec.workers`` contiguous groups, each stepped by a worker process.
 
     A worker is a fresh interpreter that imports only gymnasium and this module (not
     TensorFlow, not the caller's script, as multiprocessing's spawn would), in a session of
     its own so that the terminal's Ctrl-C reaches only the trainer. It exits when its socket
     closes, so a killed trainer leaves none behind."""
 
-    def __init__(self, num_envs: int, workers: int, spec: EnvSpec):
+    def __init__(self, num_envs: int, spec: EnvSpec):
+        workers = spec.workers
         probe = make_env(spec)  # a bad id or option fails here, as a ValueError, before any worker
         self.single_observation_space, self.single_action_space = probe.observation_space, probe.action_space
         probe.close()
@@ -145,7 +98,7 @@ class WorkerEnvs:
         self.conns, self.workers = [], []
         for lo, hi in self.groups:
             mine, theirs = socket.socketpair()
-            code = f"from derl_rnn.env_groups import serve; serve({theirs.fileno()})"
+            code = f"from derl_rnn.envs.workers import serve; serve({theirs.fileno()})"
             worker = subprocess.Popen(
                 [sys.executable, "-c", code], pass_fds=[theirs.fileno()], env=env, start_new_session=True
             )
@@ -202,19 +155,3 @@ class WorkerEnvs:
             except subprocess.TimeoutExpired:
                 worker.kill()
                 worker.wait()
-
-
-def make_env_groups(
-    spec: EnvSpec, num_envs: int, workers: int = 0, asynchronous: bool = False, envpool: bool = False
-) -> EnvGroups:
-    """``num_envs`` copies of ``make_env(spec)``: in ``workers`` worker processes, or (0) in this
-    process; or EnvPool's version of them."""
-    if envpool:
-        from derl_rnn.envpool_envs import EnvPoolEnvs
-
-        return EnvPoolEnvs(spec, num_envs)
-    if workers:
-        return WorkerEnvs(num_envs, workers, spec)
-    if asynchronous:
-        return LocalEnvs(make_vec_env(spec, num_envs, asynchronous=True))
-    return SerialEnvs(num_envs, spec)

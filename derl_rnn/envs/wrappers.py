@@ -1,0 +1,107 @@
+"""The gymnasium wrappers ``make_env`` puts around an env: the report's reward, a Dict or Tuple
+observation flattened into its leaves, and the previous action and reward as extra parts."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from derl_rnn.spaces import flat_leaves, obs_part
+
+
+class CartpoleReportReward(gym.Wrapper):
+    """The report's cart-pole reward: -2 on failure (termination), else 1 - q * u^2."""
+
+    def __init__(self, env: gym.Env, q: float):
+        super().__init__(env)
+        self.q = q
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        reward = float(report_reward(np.array([terminated]), np.asarray(action)[None], self.q)[0])
+        return obs, reward, terminated, truncated, info
+
+
+def report_reward(terminated: np.ndarray, action: np.ndarray, q: float) -> np.ndarray:
+    """The report's reward for a batch: (n,) terminations, (n, ...) actions as the envs received them."""
+    u = np.asarray(action, dtype=np.float64).reshape(len(terminated), -1)
+    return np.where(terminated, -2.0, 1.0 - q * np.sum(u * u, axis=1))
+
+
+def _flatten(obs: Any, prefix: str = "") -> dict[str, Any]:
+    if isinstance(obs, dict):
+        items: Any = obs.items()
+    elif isinstance(obs, tuple):
+        items = enumerate(obs)
+    else:
+        return {prefix[:-1]: obs}
+    out: dict[str, Any] = {}
+    for key, sub in items:
+        out.update(_flatten(sub, f"{prefix}{key}."))
+    return out
+
+
+class FlatObs(gym.ObservationWrapper):
+    """A Dict or Tuple observation as a flat dict of its leaves (keyed by path), less ``drop``.
+    A leaf that no policy can encode (gymnasium's ``Text``, MiniGrid's mission) is refused by
+    name here, with the flag that leaves it out."""
+
+    def __init__(self, env: gym.Env, drop: Sequence[str] = ()):
+        super().__init__(env)
+        leaves = flat_leaves(env.observation_space)
+        unknown = [k for k in drop if k not in leaves]
+        if unknown:
+            raise ValueError(
+                f"--drop-obs {unknown[0]!r} is not a part of the observation; its parts: {', '.join(leaves)}"
+            )
+        self.keys = [k for k in leaves if k not in drop]
+        if not self.keys:
+            raise ValueError(f"--drop-obs {','.join(drop)} leaves nothing of the observation")
+        for key in self.keys:
+            try:
+                obs_part(leaves[key], f"observation part {key!r}")
+            except ValueError as e:
+                raise ValueError(f"{e}; leave it out with --drop-obs {','.join([*drop, key])}") from None
+        self.observation_space = gym.spaces.Dict({k: leaves[k] for k in self.keys})
+
+    def observation(self, observation: Any) -> dict[str, Any]:
+        flat = _flatten(observation)
+        return {k: flat[k] for k in self.keys}
+
+
+class PreviousActionReward(gym.Wrapper):
+    """Adds the previous action and reward to the observation (``--obs-extras``), as memory
+    baselines commonly do: parts ``prev_action`` (in the action space) and ``prev_reward``
+    (1-d float), beside the env's own parts (a Dict's, or ``obs``). At an episode's first step
+    they hold no action (a Box's zeros, clipped to its bounds; an integer space's lowest value)
+    and 0."""
+
+    def __init__(self, env: gym.Env):
+        super().__init__(env)
+        inner, space = env.observation_space, env.action_space
+        self.structured = isinstance(inner, gym.spaces.Dict)
+        parts = dict(inner.spaces) if self.structured else {"obs": inner}
+        clash = sorted({"prev_action", "prev_reward"} & set(parts))
+        if clash:
+            raise ValueError(f"--obs-extras adds the part {clash[0]!r}, which the observation already has")
+        extras = {"prev_action": space, "prev_reward": gym.spaces.Box(-np.inf, np.inf, (1,), np.float32)}
+        self.observation_space = gym.spaces.Dict({**parts, **extras})
+        box = isinstance(space, gym.spaces.Box)
+        none = np.clip(0.0, space.low, space.high) if box else getattr(space, "start", 0)
+        self.no_action = np.broadcast_to(none, space.shape).astype(space.dtype)
+
+    def _with(self, obs: Any, action: Any, reward: float) -> dict[str, Any]:
+        parts = dict(obs) if self.structured else {"obs": obs}
+        action = np.asarray(action, self.env.action_space.dtype).reshape(self.no_action.shape)
+        return {**parts, "prev_action": action, "prev_reward": np.array([reward], np.float32)}
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        return self._with(obs, self.no_action, 0.0), info
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return self._with(obs, action, reward), reward, terminated, truncated, info

@@ -1,0 +1,112 @@
+"""The run folder: its layout, its config, and which folders are runs. Nothing here imports
+TensorFlow, so the command line checks a folder before TensorFlow loads.
+
+    RUN_DIR/config.json        the run's TrainConfig (``read_config``, ``write_config``)
+    RUN_DIR/checkpoint.npz     the latest checkpoint (``derl_rnn.checkpoint``'s format)
+    RUN_DIR/checkpoints/       with --keep-checkpoints: step-N.npz, copies of past checkpoints
+    RUN_DIR/progress.csv, tb/  the curves (``derl_rnn.logger``)
+
+A folder is a *run* once it has a config and a checkpoint (it can be resumed, evaluated,
+exported); it is *started* once it has a config (it may have stopped before its first
+checkpoint, and then starts over).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import time
+
+from derl_rnn import checkpoint
+from derl_rnn.config import TrainConfig, from_dict
+from derl_rnn.files import replace_atomically
+
+CONFIG = "config.json"
+CHECKPOINT = "checkpoint.npz"
+HISTORY = "checkpoints"
+
+
+def is_run(run_dir: str) -> bool:
+    """A folder with a config and a checkpoint: one that can be resumed or evaluated."""
+    return all(os.path.isfile(os.path.join(run_dir, f)) for f in (CONFIG, CHECKPOINT))
+
+
+def is_started(run_dir: str) -> bool:
+    """A folder with a config: a run, or one stopped before its first checkpoint."""
+    return os.path.isfile(os.path.join(run_dir, CONFIG))
+
+
+def require_run(run_dir: str) -> None:
+    """A ValueError (one line) unless ``run_dir`` is a run."""
+    if not is_run(run_dir):
+        raise ValueError(f"{run_dir!r} is not a run folder (it needs {CONFIG} and {CHECKPOINT})")
+
+
+def read_config(run_dir: str) -> TrainConfig:
+    """The run's config; a ``config.json`` of an earlier version gets the new fields' defaults."""
+    path = os.path.join(run_dir, CONFIG)
+    try:
+        with open(path) as f:
+            values = json.load(f)
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise ValueError(f"{path} cannot be read as JSON ({type(e).__name__}: {e})") from None
+    if not isinstance(values, dict):
+        raise ValueError(f"{path} holds a {type(values).__name__}, not a config")
+    return from_dict(values, source=path)
+
+
+def write_config(cfg: TrainConfig, run_dir: str) -> None:
+    with replace_atomically(os.path.join(run_dir, CONFIG)) as f:
+        json.dump(cfg.to_dict(), f, indent=2)
+
+
+def new_run_dir(cfg: TrainConfig) -> str:
+    """``cfg.logdir/cfg.run_name`` (by default env-alg-policy-sSEED-time); refuses an existing run."""
+    name = (
+        cfg.run_name
+        or f"{cfg.env.replace(':', '_')}-{cfg.alg}-{cfg.policy}-s{cfg.seed}-{time.strftime('%Y%m%d-%H%M%S')}"
+    )
+    run_dir = os.path.join(cfg.logdir, name)
+    if is_run(run_dir):
+        raise ValueError(f"run folder {run_dir!r} already exists; use --resume {run_dir} or another --run-name")
+    parent = run_dir
+    while not os.path.exists(parent):  # the first folder that exists must be one we can write in
+        parent = os.path.dirname(parent) or "."
+    if not os.path.isdir(parent) or not os.access(parent, os.W_OK):
+        what = "is not a folder" if not os.path.isdir(parent) else "cannot be written"
+        raise ValueError(f"--logdir {cfg.logdir!r}: {parent!r} {what}")
+    return run_dir
+
+
+def checkpoint_path(run_dir: str, step: int | None = None) -> str:
+    """The latest checkpoint, or the one kept at ``step`` (a ValueError listing those kept, if none)."""
+    if step is None:
+        return os.path.join(run_dir, CHECKPOINT)
+    path = os.path.join(run_dir, HISTORY, f"step-{step}.npz")
+    if not os.path.isfile(path):
+        kept = ", ".join(map(str, kept_steps(run_dir))) or "none (train with --keep-checkpoints)"
+        raise ValueError(f"{run_dir!r} has no checkpoint kept at step {step}; kept: {kept}")
+    return path
+
+
+def saved_step(run_dir: str) -> int:
+    """The step of the run's latest checkpoint (the checkpoint, not the log, says how far it got)."""
+    return checkpoint.read_info(checkpoint_path(run_dir))["step"]
+
+
+def kept_steps(run_dir: str) -> list[int]:
+    """The steps of the checkpoints kept in ``RUN_DIR/checkpoints``, in order."""
+    folder = os.path.join(run_dir, HISTORY)
+    names = os.listdir(folder) if os.path.isdir(folder) else []
+    return sorted(int(n[5:-4]) for n in names if n.startswith("step-") and n.endswith(".npz") and n[5:-4].isdigit())
+
+
+def keep_checkpoint(run_dir: str, step: int) -> None:
+    """Copy the latest checkpoint to ``checkpoints/step-STEP.npz``."""
+    os.makedirs(os.path.join(run_dir, HISTORY), exist_ok=True)
+    with (
+        open(checkpoint_path(run_dir), "rb") as src,
+        replace_atomically(os.path.join(run_dir, HISTORY, f"step-{step}.npz"), "wb") as dst,
+    ):
+        shutil.copyfileobj(src, dst)
