@@ -7,6 +7,7 @@ run_dir = derl_rnn.train(PPOConfig(policy="ltc", total_steps=50_000))
 
 from __future__ import annotations
 
+import dataclasses
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
@@ -14,9 +15,19 @@ if TYPE_CHECKING:
 
 
 def train(cfg: TrainConfig, resume: str = "") -> str:
-    """Train the run ``cfg`` describes -> its run folder (see ``derl_rnn.trainer.train``).
+    """Train the run ``cfg`` describes (or continue the run folder ``resume`` to ``cfg.total_steps``)
+    -> its run folder. The Python twin of ``python -m derl_rnn.run``; raises ValueError on bad input.
 
-    TensorFlow loads on the first call, not on ``import derl_rnn``."""
-    from derl_rnn.trainer import train as _train
+    TensorFlow loads on the first call, not on ``import derl_rnn``, and as quietly as on the command
+    line (``TF_CPP_MIN_LOG_LEVEL=0`` shows its start-up lines)."""
+    from derl_rnn.quiet import import_tensorflow
 
-    return _train(cfg, resume)
+    import_tensorflow()
+    from derl_rnn import run_folder
+    from derl_rnn.trainer import Trainer
+
+    if resume:
+        cfg = dataclasses.replace(run_folder.read_config(resume), total_steps=cfg.total_steps)
+    run_dir = resume or run_folder.new_run_dir(cfg)
+    Trainer(cfg, run_dir, resume=bool(resume)).train()
+    return run_dir

@@ -9,6 +9,10 @@ raw observations; the analysis ``Agent`` and the exported SavedModel both call i
 
 from __future__ import annotations
 
+from derl_rnn.quiet import import_tensorflow
+
+import_tensorflow()  # a user's script may reach TensorFlow through load_policy: without its C++ start-up lines
+
 import numpy as np
 import tensorflow as tf
 

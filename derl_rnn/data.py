@@ -9,12 +9,20 @@ inner state it starts from) -> the compiled update.
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
+from typing import TYPE_CHECKING, Union
 
 import numpy as np
 
 from derl_rnn import trajectory
 from derl_rnn.spaces import Obs, map_obs
+
+if TYPE_CHECKING:
+    import tensorflow as tf
+
+# numpy arrays when gathered, tensors inside the compiled update
+Array = Union[np.ndarray, "tf.Tensor"]
+ObsArray = Array | dict[str, Array]
+PER_ROLLOUT = {"per": "rollout"}  # a field's metadata: one value for the rollout, not one per step
 
 
 @dataclasses.dataclass
@@ -31,8 +39,15 @@ class Rollout:
     truncated: np.ndarray  # (T, N) bool: cut by a time limit
     final_value: np.ndarray  # (T, N) value of the final observation where truncated, else 0
     valid: np.ndarray  # (T, N) bool: false after an env's episode ended in one-episode-each collection
-    last_value: np.ndarray  # (N,) value of the observation after the last step
-    episodes: list[tuple[float, int]] = dataclasses.field(default_factory=list)  # ended: (env return, length)
+    # (N,) value of the observation after the last step
+    last_value: np.ndarray = dataclasses.field(metadata=PER_ROLLOUT)
+    # the episodes that ended: (the env's return, length)
+    episodes: list[tuple[float, int]] = dataclasses.field(default_factory=list, metadata=PER_ROLLOUT)
+
+    @classmethod
+    def step_fields(cls) -> tuple[str, ...]:
+        """The fields the runner writes at every step, (T, N, ...) each."""
+        return tuple(f.name for f in dataclasses.fields(cls) if f.metadata != PER_ROLLOUT)
 
     @property
     def done(self) -> np.ndarray:
@@ -55,19 +70,19 @@ class SequenceBatch:
     """``S`` sequences of length ``L`` cut from a rollout: padded at their ends, never spanning two
     episodes. The algorithm-specific targets are None where an algorithm does not use them."""
 
-    obs: Any  # (S, L, ...), or a dict of them
-    action: Any  # (S, L) or (S, L, A)
-    mask: Any  # (S, L) float: 1 on real steps, 0 on padding
-    state0: Any  # (S, H) the stored inner state at each sequence's first step
-    ret: Any  # (S, L) return targets
-    logp: Any | None = None  # (S, L) log-prob at collection (PPO)
-    value: Any | None = None  # (S, L) value at collection (PPO; REINFORCE with a critic)
-    adv: Any | None = None  # (S, L) what weighs each step's log-prob: advantages, standardised returns
+    obs: ObsArray  # (S, L, ...), or a dict of them
+    action: Array  # (S, L) or (S, L, A)
+    mask: Array  # (S, L) float: 1 on real steps, 0 on padding
+    state0: Array  # (S, H) the stored inner state at each sequence's first step
+    ret: Array  # (S, L) return targets
+    logp: Array | None = None  # (S, L) log-prob at collection (PPO)
+    value: Array | None = None  # (S, L) value at collection (PPO; REINFORCE with a critic)
+    adv: Array | None = None  # (S, L) what weighs each step's log-prob: advantages, standardised returns
 
     def __len__(self) -> int:
         return len(self.mask)
 
-    def arrays(self) -> dict[str, Any]:
+    def arrays(self) -> dict[str, ObsArray]:
         """The fields that are set, by name (what a compiled update takes)."""
         return {k: v for k, v in vars(self).items() if v is not None}
 

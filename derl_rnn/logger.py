@@ -11,8 +11,6 @@ import shutil
 import sys
 import time
 
-import tensorflow as tf
-
 from derl_rnn.files import naming, replace_atomically
 
 PROGRESS = "progress.csv"
@@ -48,6 +46,9 @@ class Logger:
         tb = os.path.join(run_dir, TENSORBOARD)
         kept = self._keep_rows_until(resume_step) if resume_step is not None else []
         shutil.rmtree(tb, ignore_errors=True)
+        import tensorflow as tf  # here: reading a run's curve (read_rows) needs no TensorFlow
+
+        self.summary = tf.summary
         self.writer = tf.summary.create_file_writer(tb)
         for row in kept:
             self._summarise(int(row["step"]), {k: float(v) for k, v in row.items() if k != "step"})
@@ -70,7 +71,7 @@ class Logger:
     def _summarise(self, step: int, values: dict[str, float]) -> None:
         with self.writer.as_default(step=step):
             for k, v in values.items():
-                tf.summary.scalar(k, v)
+                self.summary.scalar(k, v)
 
     def log(self, step: int, row: dict[str, float]) -> None:
         elapsed = time.time() - self.start

@@ -23,10 +23,6 @@ from derl_rnn.envs.serial import VecStep
 from derl_rnn.policy import ActorCritic
 from derl_rnn.spaces import allocate, map_obs, put, to_env
 
-# what the rollout stores at every step, in this order
-KEYS = ("obs", "state", "action", "logp", "value", "reward", "terminated", "truncated", "final_value", "valid")
-
-
 _threads_kept: set[int] = set()
 
 
@@ -156,7 +152,9 @@ class Runner:
         shapes = {"state": (self.policy.state_size,), "action": action.shape[1:]}
         dtypes = {"action": action.dtype.as_numpy_dtype} | dict.fromkeys(("terminated", "truncated", "valid"), bool)
         self.stored = {
-            k: np.zeros((steps, n, *shapes.get(k, ())), dtypes.get(k, np.float32)) for k in KEYS if k != "obs"
+            k: np.zeros((steps, n, *shapes.get(k, ())), dtypes.get(k, np.float32))
+            for k in Rollout.step_fields()
+            if k != "obs"
         }
         self.stored["obs"] = allocate(self.policy.parts, (steps, n))
         self.truncations: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]] = []

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import collections
-import dataclasses
 import os
 import shutil
 import signal
@@ -159,13 +158,3 @@ class StopOnInterrupt:
     def __exit__(self, *exc) -> None:
         if self.previous is not None:
             signal.signal(signal.SIGINT, self.previous)
-
-
-def train(cfg: TrainConfig, resume: str = "") -> str:
-    """Train the run ``cfg`` describes (or continue the run folder ``resume``, with ``cfg.total_steps``)
-    -> its run folder. The Python twin of ``python -m derl_rnn.run``; raises ValueError on bad input."""
-    if resume:
-        cfg = dataclasses.replace(run_folder.read_config(resume), total_steps=cfg.total_steps)
-    run_dir = resume or run_folder.new_run_dir(cfg)
-    Trainer(cfg, run_dir, resume=bool(resume)).train()
-    return run_dir

@@ -22,7 +22,7 @@ import sys
 from derl_rnn.analysis.curves import plot_curves, read_curve
 from derl_rnn.config import ReinforceConfig
 from derl_rnn.studies import experiment
-from derl_rnn.studies.launcher import RunSpec
+from derl_rnn.studies.runs import RunSpec
 
 BLOG_CLAIM = 100  # steps per episode after training
 # the best trial of experiments/spaces/acrobot_reinforce.json (150k steps a trial), rounded

@@ -73,7 +73,7 @@ def loss_and_grads(cell, seq, x0):
 def assert_sequences_replay_the_rollout(t: Trainer, steps: int = 40) -> None:
     """The training pass over the cut, padded sequences gives the log-probs and values the rollout
     recorded: stored states, resets at episode starts, cutting and padding all agree."""
-    from derl_rnn.algs import policy_terms
+    from derl_rnn.algs.algorithm import policy_terms
 
     t.runner.reset(seed=0)
     ro = t.runner.collect(steps)

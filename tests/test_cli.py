@@ -159,3 +159,25 @@ def test_tensorflow_speaks_when_asked_to():
     env = {**os.environ, "TF_CPP_MIN_LOG_LEVEL": "0"}
     loud = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
     assert loud.returncode == 0 and loud.stderr.strip()  # TensorFlow's own start-up lines
+
+
+# Each command's --help, and the packages a study script or an env worker imports, must not wait
+# for TensorFlow (seconds) or print its start-up lines.
+NO_TENSORFLOW = """
+import contextlib, io, runpy, sys
+for module in ("derl_rnn.studies.runs", "derl_rnn.studies.launcher", "derl_rnn.studies.experiment",
+               "derl_rnn.studies.search", "derl_rnn.envs.groups", "derl_rnn.envs.workers", "derl_rnn.run_folder",
+               "derl_rnn.analysis.curves", "derl_rnn.analysis.stats", "derl_rnn.analysis.failures"):
+    __import__(module)
+for command in ("run", "evaluate", "export", "tune"):
+    sys.argv = [command, "--help"]
+    with contextlib.redirect_stdout(io.StringIO()) as out, contextlib.suppress(SystemExit):
+        runpy.run_module("derl_rnn." + command, run_name="__main__")
+    assert "usage:" in out.getvalue(), command
+print(sorted(m for m in sys.modules if m.split(".")[0] in ("tensorflow", "keras")))
+"""
+
+
+def test_help_and_the_studies_load_no_tensorflow():
+    out = subprocess.run([sys.executable, "-c", NO_TENSORFLOW], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"

@@ -1,7 +1,7 @@
 """The launcher's Ray backend on a two-node Ray cluster on this machine (one CPU each), with the
 --tiny Acrobot experiment: two trials at once land on the two nodes; the experiment on Ray resumes
 its run killed mid-run, and relaunched it skips it. (A folder killed before its first checkpoint
-restarts through the same ``launcher.plan`` on both backends: test_sweep.py.) Skipped without Ray."""
+restarts through the same ``runs.plan`` on both backends: test_sweep.py.) Skipped without Ray."""
 
 import os
 import re
@@ -15,7 +15,8 @@ import pytest
 from derl_rnn import run_folder
 from derl_rnn.config import ReinforceConfig
 from derl_rnn.files import KILL_POINT
-from derl_rnn.studies.launcher import RunSpec, launch
+from derl_rnn.studies.launcher import launch
+from derl_rnn.studies.runs import RunSpec
 
 pytest.importorskip("ray.tune")
 if not os.environ.get("DERL_RNN_CLUSTER_TESTS"):  # #10: the cluster tests may have a run of their own

@@ -268,9 +268,9 @@ def test_a_dict_run_resumes_with_its_part_statistics(tmp_path):
     first = Trainer(config(*flags, "--total-steps", "1024", "--run-name", "r"), str(tmp_path / "r"))
     first.train()
     saved = first.obs_norm.state()
-    from derl_rnn.trainer import train
+    import derl_rnn
 
-    train(config(*flags, "--total-steps", "2048"), resume=str(tmp_path / "r"))
+    derl_rnn.train(config(*flags, "--total-steps", "2048"), resume=str(tmp_path / "r"))
     again = Trainer(config(*flags, "--total-steps", "2048"), str(tmp_path / "r"), resume=True)
     assert again.step == 2048
     assert set(again.obs_norm.state()) == set(saved) == {"pos.mean", "pos.var", "pos.count"}

@@ -10,7 +10,8 @@ import pytest
 from derl_rnn import run_folder
 from derl_rnn.cli import to_argv
 from derl_rnn.config import ReinforceConfig
-from derl_rnn.studies.launcher import RunSpec, launch, plan
+from derl_rnn.studies.launcher import launch
+from derl_rnn.studies.runs import RunSpec, plan
 
 
 def fake_run(root, name, saved_total, progress_steps, saved_step=None):
@@ -103,7 +104,7 @@ def test_launch_flags_reach_the_launcher_and_bad_ones_exit_2(monkeypatch, capsys
 def test_parallel_local_runs_get_cores_of_their_own_where_there_are_enough(monkeypatch, tmp_path):
     from derl_rnn.config import PPOConfig
     from derl_rnn.studies import launcher
-    from derl_rnn.studies.launcher import RunSpec, with_cpus
+    from derl_rnn.studies.runs import RunSpec, with_cpus
 
     spec = RunSpec("a", PPOConfig())
     assert with_cpus(spec, 3, [4, 5]).config.threads == 3 and with_cpus(spec, 3, [4, 5]).config.cores == "4,5"
@@ -112,7 +113,7 @@ def test_parallel_local_runs_get_cores_of_their_own_where_there_are_enough(monke
     assert with_cpus(own, None, [0]).config.cores == "1"  # a run that names its cores keeps them
     monkeypatch.setattr(launcher.os, "sched_getaffinity", lambda pid: {0, 1})
     given = []
-    monkeypatch.setattr(launcher, "train", lambda spec, root, env: given.append(spec.config.cores) or (False, 0))
+    monkeypatch.setattr(launcher, "run_to_total", lambda spec, root, env: given.append(spec.config.cores) or (False, 0))
     specs = [RunSpec(f"r{i}", PPOConfig(env_workers=2 if i == 3 else 0)) for i in range(4)]
     launcher._local(specs, str(tmp_path), 2, None, {}, lambda *a: None)
     assert set(given) == {"0", "1", ""} and given.count("") == 1  # the run with env workers is not pinned

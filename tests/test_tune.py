@@ -10,9 +10,9 @@ import time
 
 import pytest
 
-from derl_rnn import tune
 from derl_rnn.config import PPOConfig
-from derl_rnn.studies import launcher
+from derl_rnn.studies import runs
+from derl_rnn.studies import search as tune
 
 optuna = pytest.importorskip("optuna")
 FIXED = ["--", "--num-envs", "2", "--steps-per-env", "64", "--epochs", "1", "--minibatches", "2", "--jit", "false"]
@@ -85,9 +85,9 @@ def test_a_pruned_trial_gets_a_stop_request_and_its_run_stops(tmp_path, monkeypa
     # the sleeper installs Python's SIGINT handler itself, as derl_rnn.run does: a process started in the
     # background (nohup, CI) inherits SIGINT ignored, and Python then leaves it ignored
     sleeper = "import signal, time; signal.signal(signal.SIGINT, signal.default_int_handler); time.sleep(60)"
-    monkeypatch.setattr(launcher, "RUN", [sys.executable, "-c", sleeper])
-    launcher.request_stop(root, "new")
-    threading.Timer(1.0, launcher.request_stop, (root, "new")).start()
+    monkeypatch.setattr(runs, "RUN", [sys.executable, "-c", sleeper])
+    runs.request_stop(root, "new")
+    threading.Timer(1.0, runs.request_stop, (root, "new")).start()
     start = time.time()
-    resumed, code = launcher.train(launcher.RunSpec("new", PPOConfig(total_steps=1024)), root, {})
+    resumed, code = runs.run_to_total(runs.RunSpec("new", PPOConfig(total_steps=1024)), root, {})
     assert not resumed and code != 0 and 1 < time.time() - start < 30

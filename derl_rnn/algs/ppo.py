@@ -21,7 +21,7 @@ import numpy as np
 import tensorflow as tf
 
 from derl_rnn import trajectory
-from derl_rnn.algs import Algorithm, batch_signature, check_shapes, masked_mean, policy_terms
+from derl_rnn.algs.algorithm import Algorithm, batch_signature, check_shapes, masked_mean, policy_terms
 from derl_rnn.config import PPOConfig
 from derl_rnn.data import Rollout, SequenceBatch
 from derl_rnn.policy import ActorCritic
@@ -121,7 +121,9 @@ class PPO(Algorithm):
         )
         return {"logp": rollout.logp, "value": rollout.value, "adv": adv, "ret": ret}
 
-    def call(self, train: Callable, batch: SequenceBatch, progress: float, rng: np.random.Generator) -> tf.Tensor:
+    def call(
+        self, update: Callable, batch: SequenceBatch, progress: float, rng: np.random.Generator
+    ) -> dict[str, tf.Tensor]:
         """Anneal the learning rate, shuffle, and pad the batch to the minibatches' rounded-up size."""
         c = self.cfg
         if c.anneal_lr:
@@ -133,30 +135,31 @@ class PPO(Algorithm):
         fill = perms.shape[1] * c.minibatches - n
         pad = lambda v: np.concatenate([v, np.zeros((fill,) + v.shape[1:], v.dtype)])  # noqa: E731
         padded = {k: map_obs(pad, v) for k, v in batch.arrays().items()}
-        return train(padded, perms)
+        return update(padded, perms)
 
     def compile(self, arrays: dict[str, np.ndarray]) -> Callable:
         c, policy, opt = self.cfg, self.policy, self.optimizer
         variables = policy.trainable_variables
-        count = len(self.metrics)
+        nothing = lambda: {name: tf.zeros(()) for name in self.metrics}  # noqa: E731
 
-        def step(mb: SequenceBatch) -> tf.Tensor:
+        def step(mb: SequenceBatch) -> dict[str, tf.Tensor]:
             with tf.GradientTape() as tape:
                 loss, stats = ppo_loss(*policy_terms(policy, mb), mb, c.clip, c.vf_coef, c.ent_coef, c.clip_vloss)
             grads, norm = tf.clip_by_global_norm(tape.gradient(loss, variables), c.max_grad_norm)
             opt.apply(grads, variables)
-            return tf.stack([stats[name] for name in self.metrics[:-1]] + [norm])
+            return {**stats, "grad_norm": norm}
 
         @tf.function(
             input_signature=[batch_signature(arrays), tf.TensorSpec((None, None), tf.int32)],
             jit_compile=c.jit and policy.xla_update,
         )
-        def train(arrays, perms):
-            total = tf.zeros(count)
+        def update(arrays, perms):
+            total = nothing()
             for i in tf.range(tf.shape(perms)[0]):
                 mb = SequenceBatch(**tf.nest.map_structure(functools.partial(tf.gather, indices=perms[i]), arrays))
                 # a minibatch of padding alone (fewer sequences than minibatches) must not step Adam
-                total += tf.cond(tf.reduce_sum(mb.mask) > 0, functools.partial(step, mb), lambda: tf.zeros(count))
-            return total / float(c.epochs * c.minibatches)
+                out = tf.cond(tf.reduce_sum(mb.mask) > 0, functools.partial(step, mb), nothing)
+                total = {name: total[name] + out[name] for name in self.metrics}
+            return {name: v / float(c.epochs * c.minibatches) for name, v in total.items()}
 
-        return train
+        return update

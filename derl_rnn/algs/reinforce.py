@@ -14,7 +14,7 @@ import numpy as np
 import tensorflow as tf
 
 from derl_rnn import trajectory
-from derl_rnn.algs import Algorithm, batch_signature, check_shapes, masked_mean, policy_terms
+from derl_rnn.algs.algorithm import Algorithm, batch_signature, check_shapes, masked_mean, policy_terms
 from derl_rnn.config import ReinforceConfig
 from derl_rnn.data import Rollout, SequenceBatch
 from derl_rnn.policy import ActorCritic
@@ -72,7 +72,7 @@ class Reinforce(Algorithm):
         variables = policy.trainable_variables
 
         @tf.function(input_signature=[batch_signature(arrays)])
-        def train(arrays):
+        def update(arrays):
             batch = SequenceBatch(**arrays)
             with tf.GradientTape() as tape:
                 logp, entropy, values = policy_terms(policy, batch)
@@ -82,6 +82,6 @@ class Reinforce(Algorithm):
             grads = tape.gradient(loss, variables)
             norm = tf.linalg.global_norm(grads)
             opt.apply([tf.clip_by_norm(g, c.clip_norm) for g in grads], variables)
-            return tf.stack([stats[name] for name in self.metrics[:-1]] + [norm])
+            return {**stats, "grad_norm": norm}
 
-        return train
+        return update

@@ -7,6 +7,10 @@ frozen ``ActorStep``, as in the export. ``rollout`` records what happens.
 
 from __future__ import annotations
 
+from derl_rnn.quiet import import_tensorflow
+
+import_tensorflow()  # scripts reach TensorFlow through this module: without its C++ start-up lines
+
 import gymnasium as gym
 import numpy as np
 import tensorflow as tf

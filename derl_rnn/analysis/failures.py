@@ -8,10 +8,12 @@ so one run can fail several times. Truncation (the time limit) resets without co
 from __future__ import annotations
 
 import dataclasses
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from derl_rnn.analysis.agent import Agent, rollout
+if TYPE_CHECKING:  # the protocol's sizes and report are read without TensorFlow (evaluate --help)
+    from derl_rnn.analysis.agent import Agent
 
 RUNS, STEPS = 20, 128
 
@@ -40,6 +42,8 @@ class FailureReport:
 
 def failure_rate(agent: Agent, runs: int = RUNS, steps: int = STEPS, seed: int = 0) -> FailureReport:
     """Run the protocol with seeds ``seed, seed + 1, ...``; the agent decides deterministic or sampled."""
+    from derl_rnn.analysis.agent import rollout
+
     env = agent.make_env()
     failures, returns = [], []
     try:

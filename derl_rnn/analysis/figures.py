@@ -8,12 +8,14 @@ from __future__ import annotations
 
 import dataclasses
 import os
+from typing import TYPE_CHECKING
 
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-from derl_rnn.analysis.agent import Agent
+if TYPE_CHECKING:  # the curves and tables save figures without TensorFlow
+    from derl_rnn.analysis.agent import Agent
 
 
 @dataclasses.dataclass(frozen=True)

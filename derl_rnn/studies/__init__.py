@@ -1,6 +1,7 @@
-"""Running studies: the launcher every experiment trains through (``launcher``) and what the
-scripts in experiments/ share, their command line, settings, sizes and tables (``experiment``)."""
+"""Running studies, without TensorFlow in this process (each run trains in a process of its own):
 
-from derl_rnn.quiet import import_tensorflow
-
-import_tensorflow()  # the experiment scripts load TensorFlow through these modules: without its C++ noise
+- ``runs``: one run brought to its total, skipped when finished, resumed when interrupted;
+- ``launcher``: a study's runs in parallel, on a local pool or on Ray (``ray_backend``);
+- ``experiment``: what the scripts in experiments/ share: their command line, settings, tables;
+- ``search``: the hyperparameter search with Optuna (``python -m derl_rnn.tune``).
+"""

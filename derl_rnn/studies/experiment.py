@@ -13,15 +13,17 @@ import argparse
 import csv
 import os
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 from derl_rnn.analysis import stats
-from derl_rnn.analysis.agent import Agent
 from derl_rnn.analysis.curves import first_reach, read_curve
-from derl_rnn.analysis.failures import FailureReport, failure_rate
 from derl_rnn.cli import Parser, positive_int
 from derl_rnn.config import OdeOptions, PPOConfig, with_preset
-from derl_rnn.studies.launcher import RunSpec, add_launch_flags, launch, launch_options
+from derl_rnn.studies.launcher import add_launch_flags, launch, launch_options
+from derl_rnn.studies.runs import RunSpec
+
+if TYPE_CHECKING:
+    from derl_rnn.analysis.failures import FailureReport
 
 T = TypeVar("T")
 K = TypeVar("K")
@@ -112,6 +114,9 @@ def train_groups(args: argparse.Namespace, root: str, specs: Mapping[K, Sequence
 
 def evaluate_runs(run_dirs: Sequence[str], runs: int, steps: int) -> list[FailureReport]:
     """The failure protocol on each run, deterministic actions."""
+    from derl_rnn.analysis.agent import Agent  # TensorFlow, for the evaluation alone
+    from derl_rnn.analysis.failures import failure_rate
+
     return [failure_rate(Agent.load(d), runs, steps) for d in run_dirs]
 
 

@@ -1,117 +1,29 @@
-"""The launcher every experiment trains through: runs in parallel processes, restartable.
-
-Each run is ``python -m derl_rnn.run FLAGS --logdir ROOT --run-name NAME`` in its own
-process (TensorFlow keeps per-process state, and a crash stays in its run), its flags made
-from its config (``cli.to_argv``), with
-its output in ``ROOT/NAME.log``. Launching the same sweep again is always safe:
-
-- a finished run (its checkpoint's step has reached the requested total) is skipped;
-- an interrupted one (config and checkpoint, short of the total) continues with
-  ``--resume``, with ``--total-steps`` when the sweep now asks for more;
-- a folder killed before its first checkpoint holds nothing to keep and starts over.
+"""The launcher every experiment trains through: a study's runs (``runs``) in parallel.
 
 The runs go to a local pool of ``workers`` processes or, with ``backend="ray"``, one Ray Tune
-trial each on a cluster (``ray_backend``); either way each run plans itself just before it
-starts (``train``), so these promises and the folder layout are the same on both. A file
-``ROOT/NAME.stop`` asks a running run to stop (SIGINT: it exits with its checkpoint intact);
-it is how ``derl_rnn.tune`` prunes a trial wherever it runs, since ROOT is the one place that
-every machine of a study shares.
+trial each on a cluster (``ray_backend``); either way each run is ``runs.run_to_total``, so
+the skip / resume / restart promises and the folder layout are the same on both.
 """
 
 from __future__ import annotations
 
 import argparse
 import concurrent.futures
-import contextlib
-import dataclasses
 import importlib.util
 import os
 import queue
 import re
-import shutil
-import signal
-import subprocess
-import sys
 import time
 from collections.abc import Callable, Mapping
 from typing import Any
 
-from derl_rnn import run_folder
-from derl_rnn.cli import Parser, positive_int, to_argv
+from derl_rnn.cli import Parser, positive_int
 from derl_rnn.compile_cache import with_cache
-from derl_rnn.config import TrainConfig
 from derl_rnn.cpu import CAN_PIN, usable_cores
-
-XLA_CACHE = "xla_cache"  # ROOT/xla_cache: XLA's compiled programs, shared by the sweep's runs
-
-
-@dataclasses.dataclass(frozen=True)
-class RunSpec:
-    """One training run: its folder name under the sweep's root and its config (whose
-    ``logdir`` and ``run_name`` the launcher sets)."""
-
-    name: str
-    config: TrainConfig
-
-
-def plan(spec: RunSpec, root: str) -> list[str] | None:
-    """The ``derl_rnn.run`` arguments that bring ``spec`` to its total, or None when it is finished."""
-    run_dir = os.path.join(root, spec.name)
-    total = spec.config.total_steps
-    if run_folder.is_run(run_dir):
-        if run_folder.saved_step(run_dir) >= total:
-            return None
-        saved = run_folder.read_config(run_dir)
-        more = [] if saved.total_steps >= total else ["--total-steps", str(total)]
-        for name in ("threads", "cores"):  # where it computes now
-            if getattr(saved, name) != getattr(spec.config, name):
-                more += [f"--{name}", str(getattr(spec.config, name))]
-        return ["--resume", run_dir, *more]
-    if os.path.exists(run_dir):  # killed before its first checkpoint
-        shutil.rmtree(run_dir)
-    return to_argv(dataclasses.replace(spec.config, logdir=root, run_name=spec.name))
-
+from derl_rnn.studies.runs import RunSpec, plan, run_to_total, with_cpus
 
 BACKENDS = ("local", "ray")
-STOP_SUFFIX = ".stop"
-RUN = [sys.executable, "-m", "derl_rnn.run"]
-
-
-def with_cpus(spec: RunSpec, cpus: int | None, cores: list[int] | None = None) -> RunSpec:
-    """``spec`` with ``cpus`` TensorFlow threads (None: its own ``--threads``) and, unless it names
-    its own, on ``cores``."""
-    cfg = spec.config if cpus is None else dataclasses.replace(spec.config, threads=cpus)
-    if cores and not cfg.cores:
-        cfg = dataclasses.replace(cfg, cores=",".join(map(str, cores)))
-    return dataclasses.replace(spec, config=cfg)
-
-
-def request_stop(root: str, name: str) -> None:
-    """Ask run ``name`` of the sweep in ``root`` to stop, wherever it runs (it checks every second)."""
-    with open(os.path.join(root, name + STOP_SUFFIX), "w"):
-        pass
-
-
-def train(spec: RunSpec, root: str, env: Mapping[str, str], where: str = "") -> tuple[bool, int]:
-    """Bring ``spec`` to its total now -> (whether it resumed, exit status; 0 when already finished).
-    ``env`` is added to the run's environment; ``where`` (the machine) goes into its log."""
-    args = plan(spec, root)
-    if args is None:
-        return False, 0
-    stop = os.path.join(root, spec.name + STOP_SUFFIX)
-    with contextlib.suppress(FileNotFoundError):  # an old request: this launch wants the run
-        os.remove(stop)
-    with open(os.path.join(root, spec.name + ".log"), "a") as log:
-        log.write(f"$ python -m derl_rnn.run {' '.join(args)}{f'  # on {where}' if where else ''}\n")
-        log.flush()
-        run = subprocess.Popen([*RUN, *args], stdout=log, stderr=subprocess.STDOUT, env={**os.environ, **env})
-        while True:
-            try:
-                return args[0] == "--resume", run.wait(timeout=1)
-            except subprocess.TimeoutExpired:
-                if os.path.exists(stop):
-                    run.send_signal(signal.SIGINT)
-                    os.remove(stop)
+XLA_CACHE = "xla_cache"  # ROOT/xla_cache: XLA's compiled programs, shared by the sweep's runs
 
 
 def launch(
@@ -191,7 +103,7 @@ def _local(
     def one(spec: RunSpec) -> tuple[bool, int]:
         cores = blocks.get()
         try:
-            return train(with_cpus(spec, cpus, None if spec.config.env_workers else cores), root, env)
+            return run_to_total(with_cpus(spec, cpus, None if spec.config.env_workers else cores), root, env)
         finally:
             blocks.put(cores)
 

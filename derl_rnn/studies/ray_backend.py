@@ -1,6 +1,6 @@
 """The launcher's Ray backend: each run is one Ray Tune trial, placed anywhere on a cluster.
 
-A trial is the launcher's own ``train`` (plan, then ``python -m derl_rnn.run`` in a subprocess),
+A trial is ``runs.run_to_total`` (plan, then ``python -m derl_rnn.run`` in a subprocess),
 run on whichever node has ``cpus`` CPUs free, so a finished run is skipped, an interrupted one
 resumes and an empty one restarts exactly as they do locally. The runs read and write ROOT
 itself, so on a cluster ROOT must be one folder that every node mounts at the same path (NFS or
@@ -22,12 +22,12 @@ from typing import Any
 import ray
 from ray import tune
 
-from derl_rnn.studies.launcher import RunSpec, train
+from derl_rnn.studies.runs import RunSpec, run_to_total
 
 
 def _trial(config: dict[str, Any], specs: Mapping[str, RunSpec], root: str, env: Mapping[str, str]) -> None:
     node = ray.get_runtime_context().get_node_id()
-    resumed, code = train(specs[config["name"]], root, env, where=f"Ray node {node}")
+    resumed, code = run_to_total(specs[config["name"]], root, env, where=f"Ray node {node}")
     tune.report({"exit_status": code, "resumed": resumed, "node": node})
 
 
