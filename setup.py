@@ -18,7 +18,7 @@ setup(
         "tensorboard>=2.16",
     ],
     extras_require={
-        "test": ["pytest>=7"],
+        "test": ["pytest>=7", "pytest-xdist>=3"],  # xdist: the suite on every core (tests/conftest.py)
         # the linter and formatter .ci/run checks with (pinned: formatting must not change under us)
         "dev": ["ruff==0.17.7"],
         # reference implementations the tests compare against when present (ncps: the CfC cell)

@@ -38,12 +38,24 @@ def positive_int(text: str) -> int:
     return int(text)
 
 
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Every flag with its default, but for a default of nothing (None, ''), which the help says."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        if action.default is None or (isinstance(action.default, str) and not action.default):
+            return action.help
+        return super()._get_help_string(action)
+
+
 class Parser(argparse.ArgumentParser):
     """One-line errors; ``checks`` are run on the parsed flags, each returning an error or None
-    (for what depends on two flags at once)."""
+    (for what depends on two flags at once). ``doc``, a module's docstring, gives the description:
+    its first line, as plain text."""
 
-    def __init__(self, *args, **kwargs):
-        super().__init__(*args, **kwargs)
+    def __init__(self, *args, doc: str = "", **kwargs):
+        if doc:
+            kwargs["description"] = doc.split("\n")[0].replace("``", "")
+        super().__init__(*args, **{"formatter_class": HelpFormatter, **kwargs})
         self.checks: list[Callable[[argparse.Namespace], str | None]] = []
 
     def parse_args(self, args=None, namespace=None) -> argparse.Namespace:  # type: ignore[override]
@@ -71,8 +83,8 @@ _TYPES = {bool: str2bool, dict: json_object}
 def _help(field: dataclasses.Field) -> str:
     meta, text = field.metadata, field.metadata["help"]
     if meta.get("choices"):
-        text += f" {{{', '.join(meta['choices'])}}}"
-    return text + " (default: %(default)s)"
+        text += f" {{{', '.join(c for c in meta['choices'] if c)}}}"
+    return text
 
 
 def add_config_flags(p: argparse.ArgumentParser, defaults: TrainConfig, suppress: bool = False) -> None:

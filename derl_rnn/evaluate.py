@@ -20,8 +20,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = Parser(
         prog="python -m derl_rnn.evaluate",
-        description=__doc__.split("\n")[0],
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        doc=__doc__,
     )
     p.add_argument("run_dir", metavar="RUN_DIR", help="a run folder (config.json + checkpoint.npz)")
     p.add_argument("--runs", type=positive_int, default=RUNS, help="simulations, one seed each")

@@ -149,7 +149,7 @@ def main(argv: list[str] | None = None) -> int:
     from derl_rnn.cli import Parser  # its errors are one line, exit status 2
     from derl_rnn.quiet import import_tensorflow
 
-    p = Parser(prog=PROG, description=__doc__.split("\n")[0])
+    p = Parser(prog=PROG, doc=__doc__)
     p.add_argument("run_dir", metavar="RUN_DIR", help="a run folder (config.json + checkpoint.npz)")
     p.add_argument("out_dir", metavar="OUT_DIR", help="where the SavedModel goes: a new or empty folder")
     p.add_argument("--onnx", action="store_true", help=f"also write {ONNX_FILE} (needs the onnx extra)")

@@ -19,6 +19,11 @@ WALL_CLOCK = ("time", "steps_per_s", "rollout_s", "update_s")  # columns that va
 RECENT = 5  # updates the progress line's rate and ETA are measured over (the first, compiling, drops out)
 
 
+def _duration(seconds: float) -> str:
+    """'0.8 s' from a second up, '42 ms' below: a short update (REINFORCE's) still shows its split."""
+    return f"{seconds:.1f} s" if seconds >= 1 else f"{seconds * 1000:.0f} ms"
+
+
 def discard_logs(run_dir: str) -> None:
     """Remove the curve and the TensorBoard events (of a run that starts over)."""
     shutil.rmtree(os.path.join(run_dir, TENSORBOARD), ignore_errors=True)
@@ -106,7 +111,9 @@ class Logger:
         self.last_print = now
         rate = self.recent_rate()
         eta = max(self.total - step, 0) / rate if rate > 0 else float("nan")
-        split = f"rollout {row['rollout_s']:.1f} s + update {row['update_s']:.1f} s | " if "update_s" in row else ""
+        split = ""
+        if "update_s" in row:
+            split = f"rollout {_duration(row['rollout_s'])} + update {_duration(row['update_s'])} | "
         line = (
             f"[{self.title}] {step:,}/{self.total:,} steps ({100 * step / self.total:.0f}%) | "
             f"return {row['episode_return']:.1f} | length {row['episode_length']:.0f} | {split}"

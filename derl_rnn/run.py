@@ -7,6 +7,7 @@ The resolved config is written to ``RUN_DIR/config.json``.
 
 from __future__ import annotations
 
+import os
 import sys
 
 from derl_rnn.cli import parse_config
@@ -27,6 +28,16 @@ def where_to_go_on(trainer) -> str:
     return f"its checkpoint at step {trainer.saved_step:,} is intact; continue with: {again}"
 
 
+def finished(trainer) -> str:
+    """The run's last line: where it is and what the user types next."""
+    run_dir, more = trainer.run_dir, 2 * trainer.cfg.total_steps
+    return (
+        f"done: {trainer.step:,} steps in {run_dir}; next: python -m derl_rnn.evaluate {run_dir} | "
+        f"python -m derl_rnn.export {run_dir} OUT_DIR | tensorboard --logdir {os.path.dirname(run_dir) or '.'} | "
+        f"{PROG} --resume {run_dir} --total-steps {more}"
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     cfg, _, resume = parse_config(sys.argv[1:] if argv is None else argv, PROG)
     import_tensorflow()
@@ -44,6 +55,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{run_dir} never reached a checkpoint: starting it over", file=sys.stderr)
     try:
         trainer.train()
+        print(finished(trainer), file=sys.stderr)
     except KeyboardInterrupt:
         print(f"\n{PROG}: interrupted at step {trainer.step:,}; {where_to_go_on(trainer)}", file=sys.stderr)
         return 130

@@ -100,6 +100,9 @@ def test_kept_checkpoints_are_evaluated_by_step(tmp_path, capsys):
     flags += ["--total-steps", "256", "--keep-checkpoints", "100", "--logdir", str(tmp_path), "--run-name", "r"]
     assert main(flags) == 0
     run_dir = str(tmp_path / "r")
+    last = capsys.readouterr().err.strip().splitlines()[-1]  # where the run is and what to type next
+    assert last.startswith(f"done: 256 steps in {run_dir}; next: python -m derl_rnn.evaluate {run_dir} | ")
+    assert last.endswith(f"python -m derl_rnn.run --resume {run_dir} --total-steps 512")
     assert run_folder.kept_steps(run_dir) == [128, 256]  # updates of 64 steps: the first ones past 100 and 200
     early, latest = (load_policy(run_dir, step)[0] for step in (128, None))
     assert any(not np.array_equal(a.numpy(), b.numpy()) for a, b in zip(early.weights, latest.weights))

@@ -13,6 +13,10 @@ def test_the_eta_comes_from_recent_updates_not_the_compile(tmp_path, monkeypatch
         log.last_print = -1e9  # print every line
         log.log(64 * update, row)
     last = capsys.readouterr().err.strip().splitlines()[-1]
-    assert "rollout 0.0 s + update 0.1 s" in last
+    assert "rollout 30 ms + update 70 ms" in last  # milliseconds: a REINFORCE update is short too
     assert abs(log.recent_rate() - 640) < 1e-6  # over the last 5 updates; since the start: 7 x 64 / 10.6 s = 42
     assert "640 steps/s | ETA 00:00:09" in last  # 93 updates of 64 steps left at 640 steps/s
+
+
+def test_the_split_shows_seconds_from_one_second_up():
+    assert (logger._duration(0.0424), logger._duration(1.26)) == ("42 ms", "1.3 s")

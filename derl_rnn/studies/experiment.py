@@ -41,7 +41,7 @@ IQM_COLUMNS = ("IQM steps to 950 [95% CI]", "IQM final mean length [95% CI]")
 
 def parser(doc: str, seeds: bool = True) -> argparse.ArgumentParser:
     """The shared flags (``--seeds`` where the script trains several seeds); a script adds its own."""
-    p = Parser(description=doc.split("\n")[0], formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p = Parser(doc=doc)
     size = p.add_mutually_exclusive_group()
     size.add_argument("--quick", action="store_true", help="a few minutes: fewer runs and steps")
     size.add_argument("--tiny", action="store_true", help="a smoke test of under a minute")

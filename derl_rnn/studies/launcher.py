@@ -142,6 +142,7 @@ def add_launch_flags(p: Parser, workers_help: str = "training processes at a tim
         "--cpus-per-trial",
         type=positive_int,
         default=None,
+        metavar="N",
         help="CPUs of one run: its --threads, its block of cores on a local pool, and on Ray its request "
         "(default: the run's own --threads, locally one core each, on Ray 1 CPU)",
     )

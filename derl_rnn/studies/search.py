@@ -230,7 +230,7 @@ def plot_importance(importance: dict[str, float], path: str) -> str:
 
 
 def parser() -> argparse.ArgumentParser:
-    p = Parser(prog=PROG, description=__doc__.split("\n")[0], formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p = Parser(prog=PROG, doc=__doc__)
     p.add_argument("--space", required=True, help="JSON file of the settings to search (see the module's doc)")
     p.add_argument("--study", default="derl_rnn", help="study name within the storage")
     p.add_argument("--storage", default="", help="journal file or RDB URL ('' = ROOT/study.journal)")
