@@ -13,12 +13,15 @@ import os
 import sys
 import tempfile
 
+OURS = "DERL_RNN_QUIET_TF"  # set beside our TF_CPP_MIN_LOG_LEVEL: a child process (a launched run) is quiet too
+
 
 def import_tensorflow() -> None:
     """Import TensorFlow quietly, unless the user set ``TF_CPP_MIN_LOG_LEVEL``."""
-    if "tensorflow" in sys.modules or "TF_CPP_MIN_LOG_LEVEL" in os.environ:
+    users = "TF_CPP_MIN_LOG_LEVEL" in os.environ and OURS not in os.environ
+    if "tensorflow" in sys.modules or users:
         return
-    os.environ["TF_CPP_MIN_LOG_LEVEL"] = "3"  # also hides later C++ warnings, e.g. the CUDA probe
+    os.environ["TF_CPP_MIN_LOG_LEVEL"] = os.environ[OURS] = "3"  # also hides later C++ warnings, e.g. CUDA's
     sys.stderr.flush()
     saved = os.dup(2)
     with tempfile.TemporaryFile() as caught:

@@ -1,7 +1,8 @@
 """The suite's TensorFlow gets the thread pools a run gets by default (``--threads``), set before
 any test's first TensorFlow op fixes them; and the suite runs on every usable core (up to
-``WORKERS``) where pytest-xdist is installed (the test extra), one test file per worker
-process, so that a file's module fixtures are built once. ``-n 0`` runs it in one process."""
+``WORKERS``) where pytest-xdist is installed (the test extra): tests go to whichever worker
+is free, but a file with a module fixture that trains goes to one worker whole, so the fixture
+is built once. ``-n 0`` runs the suite in one process."""
 
 import importlib.util
 
@@ -20,6 +21,19 @@ def pytest_configure(config):
     config.addinivalue_line("markers", "slow: trains for seconds; the quick loop leaves it out (-m 'not slow')")
 
 
+# files whose module fixtures train: all of a file's tests on one worker, so the fixture trains once
+ONE_WORKER = {"test_analysis", "test_export", "test_faults", "test_ray", "test_readme", "test_spaces"}
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(items):
+    """Before xdist reads the groups; every other test goes to whichever worker is free."""
+    for item in items:
+        name = item.module.__name__.rsplit(".", 1)[-1]
+        if name in ONE_WORKER:
+            item.add_marker(pytest.mark.xdist_group(name))
+
+
 @pytest.hookimpl(tryfirst=True)
 def pytest_cmdline_main(config):
     """Before xdist reads its options: as many workers as cores, unless ``-n`` was given."""
@@ -28,4 +42,4 @@ def pytest_cmdline_main(config):
     if not worker and importlib.util.find_spec("xdist") and getattr(option, "numprocesses", 0) is None:
         cores = min(len(usable_cores()), WORKERS)
         if cores > 1 and not option.collectonly and not getattr(option, "usepdb", False):
-            option.numprocesses, option.dist = cores, "loadfile"
+            option.numprocesses, option.dist = cores, "loadgroup"

@@ -142,13 +142,26 @@ def test_a_preset_sets_defaults_that_flags_still_override():
     assert parse(["--preset", "cartpole-report", "--lr", "0.001"])[0].lr == 1e-3
 
 
+QUIET_VARS = ("TF_CPP_MIN_LOG_LEVEL", "DERL_RNN_QUIET_TF")  # what the suite's own quiet import set
+
+
 @pytest.mark.slow
 def test_a_first_run_reads_clean(tmp_path):
-    """No TensorFlow C++ lines (oneDNN, absl, a CUDA probe on a CPU machine) unless asked for."""
+    """No TensorFlow C++ lines (oneDNN, absl, a CUDA probe on a CPU machine) unless asked for, from
+    the command line or from Python."""
     flags = "--env CartPole-v1 --num-envs 2 --steps-per-env 16 --total-steps 32 --epochs 1 --minibatches 1"
     cmd = [sys.executable, "-m", "derl_rnn.run", *flags.split(), "--logdir", str(tmp_path)]
-    env = {k: v for k, v in os.environ.items() if k != "TF_CPP_MIN_LOG_LEVEL"}
+    env = {k: v for k, v in os.environ.items() if k not in QUIET_VARS}
     out = subprocess.run(cmd, capture_output=True, text=True, env=env)
+    assert out.returncode == 0
+    lines = out.stderr.strip().splitlines()
+    assert lines[0].startswith("run folder: ") and lines[-1].startswith("done: 32 steps in ")
+    assert all(line.startswith("[ppo mlp CartPole-v1]") for line in lines[1:-1])
+    python = (
+        "import derl_rnn; from derl_rnn.config import PPOConfig; derl_rnn.train(PPOConfig(env='CartPole-v1', "
+        f"num_envs=2, steps_per_env=16, total_steps=32, epochs=1, minibatches=1, logdir={str(tmp_path)!r}))"
+    )
+    out = subprocess.run([sys.executable, "-c", python], capture_output=True, text=True, env=env)
     assert out.returncode == 0
     lines = out.stderr.strip().splitlines()
     assert lines[0].startswith("run folder: ") and all(line.startswith("[ppo mlp CartPole-v1]") for line in lines[1:])
@@ -156,7 +169,7 @@ def test_a_first_run_reads_clean(tmp_path):
 
 def test_tensorflow_speaks_when_asked_to():
     code = "from derl_rnn.quiet import import_tensorflow; import_tensorflow(); import tensorflow"
-    env = {**os.environ, "TF_CPP_MIN_LOG_LEVEL": "0"}
+    env = {**{k: v for k, v in os.environ.items() if k not in QUIET_VARS}, "TF_CPP_MIN_LOG_LEVEL": "0"}
     loud = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
     assert loud.returncode == 0 and loud.stderr.strip()  # TensorFlow's own start-up lines
 
