@@ -25,7 +25,7 @@ from derl_rnn.presets import PRESETS
 
 # Names of the choices, here so that the command line can check them before TensorFlow loads;
 # derl_rnn.cells and derl_rnn.envs.make implement exactly these.
-ODE_CELLS = ("ltc", "ltc_tanh", "ltc_centred", "ctrnn", "node", "rnnode")
+ODE_CELLS = ("ltc", "ltc_tanh", "ltc_centred", "ltc_synaptic", "ctrnn", "node", "rnnode")
 CELL_KINDS = ("gru", "lstm", "cfc", *ODE_CELLS)  # cfc: closed-form continuous-time, no solver
 POLICY_KINDS = ("mlp", *CELL_KINDS)
 SOLVERS = ("euler", "rk4", "semi_implicit", "dopri")

@@ -1,8 +1,9 @@
 """Speed and memory of the continuous-time cells against a Keras GRUCell of the same width.
 
-Ours (LTC with rk4, semi-implicit, euler, adjoint and dopri; CfC; with the full run every
-ODE cell) and, when the ``ncps`` package is installed (``pip install -e ".[compare]"``),
-ncps.keras's LTC (6 unfolds) and CfC, each timed alternately with the GRU.
+Ours (LTC with rk4, semi-implicit, euler, adjoint and dopri; the synaptic LTC with ncps's
+fused step; CfC; with the full run every ODE cell) and, when the ``ncps`` package is installed
+(``pip install -e ".[compare]"``), ncps.keras's LTC (6 unfolds) and CfC, each timed alternately
+with the GRU. ``ltc_synaptic`` semi_implicit and ``ncps_ltc`` are the same equations and step.
 
 Time: forward and forward+backward of keras.layers.RNN(cell) on a PPO-like
 minibatch (batch 64, sequence 16, 32 units, 4 inputs) in tf.function, with and
@@ -17,7 +18,7 @@ reads tf.config.experimental.get_memory_info('CPU:0'); on a GPU the same call
 reads the GPU allocator. Process RSS would drown the figures in the ~0.5 GB
 runtime and tracemalloc does not see TF's allocations.
 
-    python experiments/benchmark_cells.py --quick   # GRU, LTC, CfC (and ncps's, if installed), a few minutes
+    python experiments/benchmark_cells.py --quick   # GRU, LTCs, CfC (and ncps's, if installed), a few minutes
     python experiments/benchmark_cells.py           # every cell and solver
 """
 
@@ -135,7 +136,7 @@ def measure_memory(kind: str, solver: str, grad: str, unfolds: int) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--quick", action="store_true", help="GRU, LTC, CfC (and ncps's cells) only, fewer repeats")
+    parser.add_argument("--quick", action="store_true", help="GRU, LTCs, CfC (and ncps's cells) only, fewer repeats")
     parser.add_argument("--repeats", type=int, default=None, help="timed calls per figure (default 20, quick 7)")
     parser.add_argument(
         "--memory-child", nargs=4, metavar=("KIND", "SOLVER", "GRAD", "UNFOLDS"), help=argparse.SUPPRESS
@@ -157,12 +158,14 @@ def main() -> None:
         ("ltc", "euler", "bptt"),
         ("ltc", "rk4", "adjoint"),
         ("ltc", "dopri", "adjoint"),
+        ("ltc_synaptic", "semi_implicit", "bptt"),
         ("cfc", "-", "-"),
     ]
     if importlib.util.find_spec("ncps") is not None:  # pip install -e ".[compare]"
         configs += [("ncps_ltc", "fused x6", "bptt"), ("ncps_cfc", "-", "-")]
     if not args.quick:
-        configs += [("ltc", "dopri", "bptt")] + [
+        # the synaptic LTC's rk4 at 6 unfolds is unstable at 32 units (the state overflows): timed all the same
+        configs += [("ltc", "dopri", "bptt"), ("ltc_synaptic", "rk4", "bptt")] + [
             (kind, solver, "bptt") for kind in ("ctrnn", "node", "rnnode") for solver in ("euler", "rk4", "dopri")
         ]
     print(
@@ -171,7 +174,7 @@ def main() -> None:
         f"Median of {repeats} calls in ms, (ratio to a GRUCell timed alternately); 'xla' = jit_compile=True."
     )
     gru = benchmarks("gru", "rk4", "bptt")
-    print(f"{'cell':9s} {'solver':13s} {'grad':7s}" + "".join(f"{name:>17s}" for name in gru))
+    print(f"{'cell':12s} {'solver':13s} {'grad':7s}" + "".join(f"{name:>17s}" for name in gru))
     for kind, solver, grad in configs:
         figures = []
         for name, bench in benchmarks(kind, solver, grad).items():
@@ -180,7 +183,7 @@ def main() -> None:
                 continue
             ms, ref = paired_medians(bench, gru[name], repeats)
             figures.append(f"{ms:9.2f} ({ms / ref:4.1f}x)")
-        print(f"{kind:9s} {solver:13s} {grad:7s}" + "".join(figures), flush=True)
+        print(f"{kind:12s} {solver:13s} {grad:7s}" + "".join(figures), flush=True)
 
     print("\npeak extra memory of one gradient step (ltc, rk4), MiB, from the allocator's stats:")
     for grad in ("bptt", "adjoint"):

@@ -26,6 +26,7 @@ from derl_rnn.cells.cfc import CfCCell
 from derl_rnn.cells.ctrnn import CTRNNCell
 from derl_rnn.cells.ltc import LTCCell
 from derl_rnn.cells.ltc_centred import CentredLTCCell
+from derl_rnn.cells.ltc_synaptic import SynapticLTCCell
 from derl_rnn.cells.node import NeuralODECell, RNNODECell
 from derl_rnn.config import CELL_KINDS, OdeOptions
 from derl_rnn.config import ODE_CELLS as ODE_CELL_KINDS
@@ -34,6 +35,7 @@ ODE_CELLS = {
     "ltc": LTCCell,
     "ltc_tanh": functools.partial(LTCCell, activation="tanh"),
     "ltc_centred": CentredLTCCell,
+    "ltc_synaptic": SynapticLTCCell,
     "ctrnn": CTRNNCell,
     "node": NeuralODECell,
     "rnnode": RNNODECell,
@@ -51,6 +53,7 @@ __all__ = [
     "LTCCell",
     "NeuralODECell",
     "RNNODECell",
+    "SynapticLTCCell",
 ]
 
 
