@@ -81,9 +81,9 @@ def build_cell(dtype="float64", seed=0, units=UNITS, positive="clip", **options)
     return cell
 
 
-def data(seed=1, dtype=np.float64, state_scale=0.3):
+def data(seed=1, dtype=np.float64, state_scale=0.3, units=UNITS):
     rng = np.random.default_rng(seed)
-    seq, v0 = rng.normal(size=(BATCH, SEQ, N_IN)), state_scale * rng.normal(size=(BATCH, UNITS))
+    seq, v0 = rng.normal(size=(BATCH, SEQ, N_IN)), state_scale * rng.normal(size=(BATCH, units))
     return seq.astype(dtype), v0.astype(dtype)
 
 
@@ -185,7 +185,7 @@ def test_adjoint_matches_bptt(solver):
 @pytest.mark.parametrize(
     "solver,grad,jit",
     [
-        ("rk4", "adjoint", False),
+        pytest.param("rk4", "adjoint", False, marks=SLOW),
         pytest.param("rk4", "adjoint", True, marks=SLOW),
         pytest.param("semi_implicit", "bptt", True, marks=SLOW),
     ],
@@ -241,7 +241,8 @@ def test_semi_implicit_state_stays_within_the_reversal_potentials():
 
 def test_keras_file_round_trip(tmp_path):
     keras.utils.set_random_seed(0)
-    cell = SynapticLTCCell(UNITS, solver="semi_implicit", unfolds=3, positive="softplus")
+    wiring = dict(kind="autoncp", output_size=2, seed=4)
+    cell = SynapticLTCCell(8, solver="semi_implicit", unfolds=3, positive="softplus", wiring=wiring)
     model = keras.Sequential(
         [keras.Input((SEQ, N_IN)), keras.layers.RNN(cell, return_sequences=True), keras.layers.Dense(2)]
     )
@@ -269,15 +270,90 @@ def test_policy_builds_from_the_command_line():
 # ---- against ncps.keras's LTC ------------------------------------------------------------------
 
 
-def ncps_twin(units=UNITS, unfolds=6):
-    """An ncps.keras LTCCell (fully connected) and our cell with its weights copied, both float32."""
+WIRED = {  # our wiring arguments -> ncps's wiring of the same arguments
+    "full": (dict(kind="full", output_dim=3, seed=5, self_connections=False), "FullyConnected(8, 3, 5, False)"),
+    "random": (dict(kind="random", output_dim=3, sparsity_level=0.5, seed=7), "Random(8, 3, 0.5, 7)"),
+    "ncp": (
+        dict(
+            kind="ncp",
+            inter_neurons=3,
+            command_neurons=3,
+            motor_neurons=2,
+            sensory_fanout=2,
+            inter_fanout=2,
+            recurrent_command_synapses=3,
+            motor_fanin=2,
+            seed=3,
+        ),
+        "NCP(3, 3, 2, 2, 2, 3, 2, seed=3)",
+    ),
+    "autoncp": (dict(kind="autoncp", output_size=2, sparsity_level=0.6, seed=9), "AutoNCP(8, 2, 0.6, 9)"),
+}
+
+
+def ncps_wiring(name):
+    pytest.importorskip("ncps")
+    from ncps import wirings
+
+    return eval(WIRED[name][1], vars(wirings))  # noqa: S307 - a literal of this file
+
+
+@pytest.mark.parametrize("name", WIRED)
+@pytest.mark.parametrize("n_in", [3, 7])
+def test_wiring_equals_ncps(name, n_in):
+    """The same arguments and seed give ncps's adjacency matrices, polarities included, and outputs."""
+    from derl_rnn.cells.wiring import make_wiring
+
+    theirs = ncps_wiring(name)
+    theirs.build(n_in)
+    ours = make_wiring(8, n_in, **WIRED[name][0])
+    np.testing.assert_array_equal(ours.adjacency, theirs.adjacency_matrix)
+    np.testing.assert_array_equal(ours.sensory, theirs.sensory_adjacency_matrix)
+    assert ours.motor == theirs.output_dim
+
+
+@pytest.mark.parametrize("positive", ["clip", "softplus"])
+def test_masked_weights_stay_zero_through_training(positive):
+    """An AutoNCP cell: absent synapses have zero weight (clip: the variable itself) and stay so
+    through Adam steps, while present ones move; the outputs are the motor neurons."""
+    keras.utils.set_random_seed(0)
+    cell = SynapticLTCCell(8, solver="semi_implicit", positive=positive, wiring=WIRED["autoncp"][0])
+    seq, v0 = data(dtype=np.float32)
+    rnn = keras.layers.RNN(cell, return_sequences=True)
+    rnn(seq)
+    masks = {n: cell.masks[n[: -len("w")]].numpy() for n in ("w", "sensory_w")}
+    assert 0 < masks["w"].mean() < 0.6 and cell.output_size == 2
+    before = {n: cell.param(n).numpy() for n in masks}
+    opt = keras.optimizers.Adam(learning_rate=0.05)
+    for _ in range(3):
+        with tf.GradientTape() as tape:
+            out = rnn(seq)
+            loss = tf.reduce_sum(tf.sin(3 * out))
+        opt.apply(tape.gradient(loss, cell.trainable_variables), cell.trainable_variables)
+    assert out.shape == (BATCH, SEQ, 2)
+    for name, mask in masks.items():
+        value = cell.param(name).numpy()
+        assert np.all(value[mask == 0] == 0), name
+        assert np.abs(value - before[name])[mask == 1].max() > 1e-3, name
+        if positive == "clip":
+            assert np.all(getattr(cell, f"_{name}").numpy()[mask == 0] == 0), name
+    np.testing.assert_array_equal(cell._erev.numpy() == 0, masks["w"] == 0)
+
+
+def ncps_twin(units=UNITS, unfolds=6, wiring=None):
+    """An ncps.keras LTCCell (fully connected, or ``WIRED[wiring]``) and our cell with its weights
+    copied, both float32."""
     ncps_keras = pytest.importorskip("ncps.keras")
     from ncps.wirings import FullyConnected
 
     keras.utils.set_random_seed(3)
-    theirs = ncps_keras.LTCCell(FullyConnected(units), ode_unfolds=unfolds)
+    theirs = ncps_keras.LTCCell(FullyConnected(units) if wiring is None else ncps_wiring(wiring), ode_unfolds=unfolds)
     theirs.build((None, N_IN))
     ours = build_cell(dtype="float32", units=units, solver="semi_implicit", unfolds=unfolds)
+    if wiring is not None:
+        keras.utils.set_random_seed(3)
+        ours = SynapticLTCCell(units, solver="semi_implicit", unfolds=unfolds, wiring=WIRED[wiring][0])
+        ours.build((None, N_IN))
     rng = np.random.default_rng(4)
     values = {v.name: v.numpy() for v in theirs.weights}
     for name in ("input_w", "input_b", "output_w", "output_b"):  # off their identity start
@@ -290,10 +366,13 @@ def ncps_twin(units=UNITS, unfolds=6):
     return theirs, ours
 
 
-def test_matches_ncps_ltc_forward_and_gradients():
-    """Same weights, same sequence: outputs and the gradients of every weight, inputs and state agree."""
-    theirs, ours = ncps_twin()
-    seq, v0 = data(dtype=np.float32)
+@pytest.mark.parametrize("wiring", [None, "random", "autoncp"])
+def test_matches_ncps_ltc_forward_and_gradients(wiring):
+    """Same weights, same sequence: outputs and the gradients of every weight, inputs and state agree,
+    fully connected and wired."""
+    units = UNITS if wiring is None else 8
+    theirs, ours = ncps_twin(units=units, wiring=wiring)
+    seq, v0 = data(dtype=np.float32, units=units)
     results = []
     for cell in (theirs, ours):
         seq_t, v0_t = tf.constant(seq), tf.constant(v0)

@@ -22,7 +22,9 @@ Initial values are ncps's: gleak U(0.001, 1), vleak U(-0.2, 0.2), cm U(0.4, 0.6)
 w and w' U(0.001, 1), sigma and sigma' U(3, 8), mu and mu' U(0.3, 0.8), input_w and
 output_w 1, input_b and output_b 0; E and E' are the synapse polarities, +1 or -1
 with P(+1) = 2/3 as ncps's fully connected wiring draws them (from Keras's seeded
-generator here, not ncps's fixed seed 1111). gleak, cm, w and w' must stay >= 0:
+generator here, not ncps's fixed seed 1111), or, with a ``wiring`` (``cells/wiring.py``:
+full, random, ncp, autoncp, equal to ncps's for the same arguments and seed), its
+polarities, with w and w' masked to its synapses. gleak, cm, w and w' must stay >= 0:
 
 - ``positive="clip"`` (default, as ncps.keras): Keras ``NonNeg`` constraints, which
   the optimizer applies after every update (``Optimizer.apply``); the weights copy
@@ -49,6 +51,7 @@ import keras
 import tensorflow as tf
 
 from derl_rnn.cells.ode import OdeCell, Params, integrate
+from derl_rnn.cells.wiring import make_wiring, motor_count
 
 POSITIVE = ("clip", "softplus")
 # ncps's initial ranges (uniform); the polarities E, E' are drawn apart
@@ -78,10 +81,19 @@ def _polarity(shape, dtype=None):
 
 @keras.saving.register_keras_serializable(package="derl_rnn")
 class SynapticLTCCell(OdeCell):
-    """LTC with per-synapse conductances and reversal potentials (ncps's LTC), fully connected."""
+    """LTC with per-synapse conductances and reversal potentials (ncps's LTC).
 
-    def __init__(self, units: int, positive: str = "clip", epsilon: float = 1e-8, **kwargs) -> None:
+    ``wiring``: None (every synapse, polarities from Keras's generator), or the arguments of
+    ``cells.wiring.make_wiring`` ({"kind": "autoncp", "output_size": 2, ...}): its masks multiply
+    w and w' (the masked variables start at 0 and get no gradient), its polarities start E and
+    E' (0 where no synapse, as ncps), and the outputs are its motor neurons 0 .. motor-1."""
+
+    def __init__(
+        self, units: int, positive: str = "clip", epsilon: float = 1e-8, wiring: dict | None = None, **kwargs
+    ) -> None:
         super().__init__(units, **kwargs)
+        self.wiring, self.masks = None if wiring is None else dict(wiring), None
+        self.output_size = self.units if wiring is None else motor_count(self.units, **self.wiring)
         if positive not in POSITIVE:
             raise ValueError(f"unknown positive={positive!r}; choose from {', '.join(POSITIVE)}")
         if not epsilon >= 0:
@@ -89,7 +101,7 @@ class SynapticLTCCell(OdeCell):
         self.positive, self.epsilon = positive, float(epsilon)
 
     def get_config(self) -> dict:
-        return {**super().get_config(), "positive": self.positive, "epsilon": self.epsilon}
+        return {**super().get_config(), "positive": self.positive, "epsilon": self.epsilon, "wiring": self.wiring}
 
     def _uniform(self, name: str, shape: tuple) -> keras.Variable:
         low, high = RANGES[name]
@@ -104,22 +116,35 @@ class SynapticLTCCell(OdeCell):
 
     def build(self, input_shape) -> None:
         n_in, n = input_shape[-1], self.units
+        self.masks = None
+        if self.wiring is not None:
+            wired = make_wiring(n, n_in, **self.wiring)
+            polarity = {"": wired.adjacency, "sensory_": wired.sensory}
+            self.masks = {k: tf.constant(abs(m), self.compute_dtype) for k, m in polarity.items()}
         for name in ("gleak", "vleak", "cm"):
             setattr(self, f"_{name}", self._uniform(name, (n,)))
         for prefix, rows in (("", n), ("sensory_", n_in)):
             for name in ("sigma", "mu", "w"):
                 setattr(self, f"_{prefix}{name}", self._uniform(prefix + name, (rows, n)))
-            erev = self.add_weight(shape=(rows, n), initializer=_polarity, name=f"{prefix}erev")
+            init = _polarity if self.masks is None else keras.initializers.Constant(polarity[prefix])
+            erev = self.add_weight(shape=(rows, n), initializer=init, name=f"{prefix}erev")
             setattr(self, f"_{prefix}erev", erev)
+            if self.masks is not None and self.positive == "clip":  # absent synapses' weights: 0
+                w = getattr(self, f"_{prefix}w")
+                w.assign(w * self.masks[prefix])
         self.input_w = self.add_weight(shape=(n_in,), initializer="ones", name="input_w")
         self.input_b = self.add_weight(shape=(n_in,), initializer="zeros", name="input_b")
-        self.output_w = self.add_weight(shape=(n,), initializer="ones", name="output_w")
-        self.output_b = self.add_weight(shape=(n,), initializer="zeros", name="output_b")
+        self.output_w = self.add_weight(shape=(self.output_size,), initializer="ones", name="output_w")
+        self.output_b = self.add_weight(shape=(self.output_size,), initializer="zeros", name="output_b")
 
     def param(self, name: str) -> tf.Tensor:
         """The parameter ``name`` of the equations (softplus of the raw variable where it is one)."""
         value = tf.convert_to_tensor(getattr(self, f"_{name}"))
-        return tf.nn.softplus(value) if self.positive == "softplus" and name in POSITIVE_WEIGHTS else value
+        if self.positive == "softplus" and name in POSITIVE_WEIGHTS:
+            value = tf.nn.softplus(value)
+        if self.masks is not None and name in ("w", "sensory_w"):
+            value = value * self.masks[name[: -len("w")]]
+        return value
 
     def drive(self, inputs: tf.Tensor) -> tf.Tensor:
         """u = [gleak vleak + sum_k w' s' E', gleak + sum_k w' s'], (batch, 2 units): the input's part."""
@@ -158,4 +183,4 @@ class SynapticLTCCell(OdeCell):
         v = integrate(
             self.dynamics, state, self.drive(inputs), self.flow_params(), self.options, self.semi_implicit_step
         )
-        return v * self.output_w + self.output_b, [v]
+        return v[:, : self.output_size] * self.output_w + self.output_b, [v]
