@@ -233,9 +233,16 @@ class TrainConfig:
             raise ValueError(f"--run-name must be a plain folder name (no / \\ . ..), got {self.run_name!r}")
         if self.total_steps % self.num_envs:
             lower = self.total_steps // self.num_envs * self.num_envs
+            nearest = " or ".join(str(v) for v in (lower, lower + self.num_envs) if v)
             raise ValueError(
                 f"--total-steps {self.total_steps} is not a multiple of --num-envs {self.num_envs} (all envs step "
-                f"together); use {lower or self.num_envs} or {lower + self.num_envs}"
+                f"together); use {nearest}"
+            )
+        if self.seq_len > self.steps_per_env:
+            raise ValueError(
+                f"--seq-len {self.seq_len} is longer than --steps-per-env {self.steps_per_env}: every sequence would "
+                f"be at most {100 * self.steps_per_env // self.seq_len}% real steps; use --seq-len 1 to "
+                f"{self.steps_per_env}"
             )
         parse_cores(self.cores)
         if self.env_workers > self.num_envs:

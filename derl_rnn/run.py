@@ -7,13 +7,19 @@ The resolved config is written to ``RUN_DIR/config.json``.
 
 from __future__ import annotations
 
+import ctypes
 import os
+import signal
 import sys
+import traceback
 
 from derl_rnn.cli import parse_config
 from derl_rnn.quiet import import_tensorflow
 
 PROG = "python -m derl_rnn.run"
+PR_SET_PDEATHSIG = 1  # prctl's option (linux/prctl.h)
+DIE_WITH_PARENT = "DERL_RNN_DIE_WITH_PARENT"  # set by the studies' launcher for the runs it starts
+ERROR_LOG = "error.log"  # RUN_DIR/error.log: the traceback of the env's exception that stopped the run
 
 
 def where_to_go_on(trainer) -> str:
@@ -38,17 +44,29 @@ def finished(trainer) -> str:
     )
 
 
+def die_with_parent() -> None:
+    """Where a launcher asks for it (Linux): SIGTERM, so a stop with a checkpoint, when the launcher
+    dies, even by SIGKILL, instead of training on as an orphan."""
+    if os.environ.pop(DIE_WITH_PARENT, "") and sys.platform == "linux":
+        parent = os.getppid()
+        ctypes.CDLL(None).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+        if os.getppid() != parent:  # it died before the request was made
+            os.kill(os.getpid(), signal.SIGTERM)
+
+
 def main(argv: list[str] | None = None) -> int:
     cfg, _, resume = parse_config(sys.argv[1:] if argv is None else argv, PROG)
+    die_with_parent()
     import_tensorflow()
-    from derl_rnn.run_folder import new_run_dir
+    from derl_rnn.envs.serial import EnvError
+    from derl_rnn.run_folder import Busy, new_run_dir
     from derl_rnn.trainer import Trainer
 
     try:
         run_dir = resume or new_run_dir(cfg)
         # builds envs and policy and reads the checkpoint: bad input and corrupt files fail here, before any write
         trainer = Trainer(cfg, run_dir, resume=bool(resume))
-    except ValueError as e:
+    except (ValueError, Busy) as e:
         print(f"{PROG}: error: {e}", file=sys.stderr)
         return 2
     if resume and not trainer.resumed:
@@ -56,9 +74,22 @@ def main(argv: list[str] | None = None) -> int:
     try:
         trainer.train()
         print(finished(trainer), file=sys.stderr)
+    except Busy as e:  # another run took the folder since the Trainer looked
+        print(f"{PROG}: error: {e}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
+        signum = trainer.stop_signal or signal.SIGINT
         print(f"\n{PROG}: interrupted at step {trainer.step:,}; {where_to_go_on(trainer)}", file=sys.stderr)
-        return 130
+        return 128 + signum
+    except EnvError as e:
+        log = os.path.join(run_dir, ERROR_LOG)
+        with open(log, "w") as f:
+            traceback.print_exception(e, file=f)
+        print(
+            f"{PROG}: error: {e} (at step {trainer.step:,}; traceback in {log}); {where_to_go_on(trainer)}",
+            file=sys.stderr,
+        )
+        return 1
     except FloatingPointError as e:
         where = f"policy {cfg.policy}, solver {cfg.ode.solver}, step {trainer.step:,}"
         print(f"{PROG}: error: {e} ({where}); {where_to_go_on(trainer)}", file=sys.stderr)

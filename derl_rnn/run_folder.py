@@ -5,6 +5,7 @@ TensorFlow, so the command line checks a folder before TensorFlow loads.
     RUN_DIR/checkpoint.npz     the latest checkpoint (``derl_rnn.checkpoint``'s format)
     RUN_DIR/checkpoints/       with --keep-checkpoints: step-N.npz, copies of past checkpoints
     RUN_DIR/progress.csv, tb/  the curves (``derl_rnn.logger``)
+    RUN_DIR/.lock              held by the one process that trains in the folder (``Lock``)
 
 A folder is a *run* once it has a config and a checkpoint (it can be resumed, evaluated,
 exported); it is *started* once it has a config (it may have stopped before its first
@@ -13,6 +14,7 @@ checkpoint, and then starts over).
 
 from __future__ import annotations
 
+import fcntl
 import json
 import os
 import shutil
@@ -25,6 +27,60 @@ from derl_rnn.files import replace_atomically
 CONFIG = "config.json"
 CHECKPOINT = "checkpoint.npz"
 HISTORY = "checkpoints"
+LOCK = ".lock"
+
+
+class Busy(RuntimeError):
+    """Another process trains in the run folder."""
+
+
+class Lock:
+    """The run folder's one writer: an OS file lock on ``RUN_DIR/.lock`` (``flock``), which the
+    kernel releases when its process ends, however it ends (SIGKILL too), so a stale lock cannot
+    outlive its run. The file holds the writer's PID, for the message the next writer gets.
+    Readers (evaluate, export, the analysis) take no lock: they read a training folder freely."""
+
+    def __init__(self, run_dir: str):
+        os.makedirs(run_dir, exist_ok=True)
+        self.fd = os.open(os.path.join(run_dir, LOCK), os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(self.fd)
+            raise Busy(_busy(run_dir, holder(run_dir))) from None
+        os.ftruncate(self.fd, 0)
+        os.write(self.fd, str(os.getpid()).encode())
+
+    def release(self) -> None:
+        os.close(self.fd)  # closing drops the lock
+
+
+def _busy(run_dir: str, pid: int | None) -> str:
+    return f"{run_dir!r} is in use: process {pid} trains in it; wait for it to end, or stop it first"
+
+
+def check_free(run_dir: str) -> None:
+    """Busy (one line, naming the process) when another process trains in ``run_dir``."""
+    pid = holder(run_dir)
+    if pid is not None:
+        raise Busy(_busy(run_dir, pid))
+
+
+def holder(run_dir: str) -> int | None:
+    """The PID of the process training in ``run_dir``, or None when none is."""
+    path = os.path.join(run_dir, LOCK)
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except FileNotFoundError:
+        return None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        return None
+    except BlockingIOError:
+        text = os.read(fd, 32).decode(errors="replace").strip()
+        return int(text) if text.isdigit() else -1
+    finally:
+        os.close(fd)
 
 
 def is_run(run_dir: str) -> bool:
@@ -68,6 +124,9 @@ def new_run_dir(cfg: TrainConfig) -> str:
         or f"{cfg.env.replace(':', '_')}-{cfg.alg}-{cfg.policy}-s{cfg.seed}-{time.strftime('%Y%m%d-%H%M%S')}"
     )
     run_dir = os.path.join(cfg.logdir, name)
+    longest = 255  # NAME_MAX of the common filesystems
+    if len(os.fsencode(name)) > longest:
+        raise ValueError(f"--run-name is {len(os.fsencode(name))} bytes long; a folder name takes at most {longest}")
     if is_run(run_dir):
         raise ValueError(f"run folder {run_dir!r} already exists; use --resume {run_dir} or another --run-name")
     parent = run_dir

@@ -11,6 +11,8 @@ arrays, so that the graph's loop holds no more than the act step and the state i
 from __future__ import annotations
 
 import ctypes
+import os
+import sys
 import threading
 
 import numpy as np
@@ -19,9 +21,26 @@ import tensorflow as tf
 from derl_rnn.data import Rollout
 from derl_rnn.envs.groups import EnvGroups
 from derl_rnn.envs.normalizers import ObsNormalizer, RewardScaler
-from derl_rnn.envs.serial import VecStep
+from derl_rnn.envs.serial import EnvError, VecStep
 from derl_rnn.policy import ActorCritic
-from derl_rnn.spaces import allocate, map_obs, put, to_env
+from derl_rnn.spaces import allocate, by_key, map_obs, put, to_env
+
+COPIES = 3  # the rollout, the sequences gathered from it, and the update's padded copy of those
+
+
+def check_memory(policy: ActorCritic, steps: int, num_envs: int) -> None:
+    """A ValueError (one line, with the figures) when a rollout of ``steps`` x ``num_envs`` and the
+    batch made from it cannot fit in the machine's free memory; a warning above half of it."""
+    obs = sum(int(np.prod(p.shape)) * np.dtype(p.dtype).itemsize for p in by_key(policy.parts).values())
+    per_step = obs + 4 * (policy.state_size + 8)  # the state, and the action, log-prob, value, reward, flags
+    need = COPIES * steps * num_envs * per_step
+    free = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    what = f"--num-envs {num_envs} x --steps-per-env {steps} needs about {need / 1e9:.1f} GB for its rollout and batch"
+    if need > free:
+        raise ValueError(f"{what}; this machine has {free / 1e9:.1f} GB free: use fewer envs or shorter rollouts")
+    if need > free / 2:
+        print(f"note: {what}, of {free / 1e9:.1f} GB free", file=sys.stderr)
+
 
 _threads_kept: set[int] = set()
 
@@ -57,6 +76,7 @@ class Runner:
         parts = policy.parts
         # a dict observation's keys in tf.nest's order, in which its leaves pass through numpy_function
         self.obs_keys = sorted(parts) if isinstance(parts, dict) else None
+        self.float_keys = [k for k, p in by_key(parts).items() if p.kind == "box"]  # what can be NaN
         self.episodes: list[tuple[float, int]] = []
         self.error: BaseException | None = None  # what _env_step raised, re-raised as itself by collect
         self.loop = self._compile_loop()
@@ -80,6 +100,7 @@ class Runner:
             for g, (lo, hi) in enumerate(self.envs.groups):
                 self.envs.send(g, env_action[lo:hi])
             s = VecStep.concat([self.envs.receive(g) for g in range(len(self.envs.groups))])
+            self._check_finite(s.obs)
             done = s.terminated | s.truncated
             ended = done & live
             self.episodes += [(float(r), int(n)) for r, n in zip(s.episode_return[ended], s.episode_length[ended])]
@@ -95,6 +116,18 @@ class Runner:
         except BaseException as e:  # TensorFlow would turn it into an error of its own
             self.error = e
             raise
+
+    def _check_finite(self, obs) -> None:
+        """An EnvError naming the env and the entry where a float part of the envs' observations is
+        NaN or infinite, before the normaliser's statistics or the policy see it."""
+        for key in self.float_keys:
+            part = obs[key] if key else obs
+            if not np.isfinite(part).all():
+                env, *entry = (int(i) for i in np.argwhere(~np.isfinite(part))[0])
+                index = ", ".join(map(str, entry))
+                where = f"part {key!r}, entry {index}" if key else f"entry {index}"
+                value = part[(env, *entry)]
+                raise EnvError(f"env {env} of {self.n} returned a non-finite observation ({value} at {where})")
 
     def _leaves(self, obs) -> list[np.ndarray]:
         return [obs[k] for k in self.obs_keys] if self.obs_keys else [obs]

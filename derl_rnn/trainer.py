@@ -23,9 +23,9 @@ from derl_rnn.envs.groups import make_env_groups
 from derl_rnn.envs.normalizers import ObsNormalizer, RewardScaler
 from derl_rnn.envs.spec import EnvSpec
 from derl_rnn.files import remove_temporaries
-from derl_rnn.logger import Logger, discard_logs
+from derl_rnn.logger import PROGRESS, TENSORBOARD, Logger, discard_logs, read_rows
 from derl_rnn.policy import build_policy
-from derl_rnn.runner import Runner
+from derl_rnn.runner import Runner, check_memory
 
 ALGORITHMS = {"ppo": PPO, "reinforce": Reinforce}
 
@@ -42,6 +42,7 @@ class Trainer:
         keras.utils.set_random_seed(cfg.seed)
         self.envs = make_env_groups(EnvSpec.of(cfg), cfg.num_envs)
         self.policy = build_policy(cfg, self.envs.single_observation_space, self.envs.single_action_space)
+        check_memory(self.policy, min(cfg.steps_per_env, -(-cfg.total_steps // cfg.num_envs)), cfg.num_envs)
         self.alg = ALGORITHMS[cfg.alg](self.policy, cfg)
         self.obs_norm = ObsNormalizer(self.policy.parts, enabled=cfg.norm_obs)
         self.reward_scaler = RewardScaler(cfg.num_envs, cfg.gamma, enabled=cfg.norm_reward)
@@ -50,11 +51,14 @@ class Trainer:
         self.runner = Runner(self.envs, self.policy, self.obs_norm, self.reward_scaler, self.generator, jit=cfg.jit)
         self.step = self.update = 0
         self.saved_step: int | None = None  # the step of the folder's checkpoint; None: it has none
+        self.stop_signal: int | None = None  # what stopped train() early, if a signal did
         self.recent = collections.deque(maxlen=20)  # last 20 episodes: (return, length)
+        run_folder.check_free(run_dir)  # before reading a checkpoint that another run may be writing
         self.resumed = resume and run_folder.is_run(run_dir)
         if self.resumed:
             self.restore()
             self.saved_step = self.step
+            self.check_history()
 
     def save(self) -> None:
         info = {
@@ -82,6 +86,19 @@ class Trainer:
         self.reward_scaler.load(arrays["reward_scaler"])
         self.generator.reset(arrays["generator"]["state"])
 
+    def check_history(self) -> None:
+        """A resume rewrites TensorBoard's events from ``progress.csv`` (``Logger``): refuse where
+        that would lose points, a curve that ends before the checkpoint beside events that do not."""
+        path, tb = os.path.join(self.run_dir, PROGRESS), os.path.join(self.run_dir, TENSORBOARD)
+        rows = read_rows(path) if os.path.isfile(path) else []
+        last = int(rows[-1]["step"]) if rows else 0
+        if last < self.step and os.path.isdir(tb) and os.listdir(tb):
+            what = "is missing" if not os.path.isfile(path) else f"ends at step {last:,}"
+            raise ValueError(
+                f"{path} {what}, before the checkpoint's step {self.step:,}; resuming would rebuild {tb} from it "
+                f"and lose the curve: restore {PROGRESS}, or move {tb} away to resume without the history"
+            )
+
     def iterate(self) -> tuple[dict, list]:
         """One update: collect, cut into sequences, update. -> (metrics, episodes that ended)."""
         cfg = self.cfg
@@ -101,28 +118,40 @@ class Trainer:
         return metrics, rollout.episodes
 
     def train(self) -> None:
-        """Train to ``cfg.total_steps``. Ctrl-C stops after the current update with a checkpoint; a
-        second Ctrl-C stops at once, at the last checkpoint. Either raises KeyboardInterrupt;
-        ``saved_step`` says where the run can go on from."""
-        cfg = self.cfg
-        os.makedirs(self.run_dir, exist_ok=True)
+        """Train to ``cfg.total_steps``. Ctrl-C (or SIGTERM, SIGHUP) stops after the current update
+        with a checkpoint; a second stops at once, at the last checkpoint. Either raises
+        KeyboardInterrupt, with the signal in ``stop_signal``; ``saved_step`` says where the run can
+        go on from."""
+        lock = run_folder.Lock(self.run_dir)  # makes the folder; Busy, before any write, if another run has it
+        try:
+            self._prepare_folder()
+            self._loop()
+        finally:
+            self.envs.close()
+            lock.release()
+
+    def _prepare_folder(self) -> None:
         history = os.path.join(self.run_dir, run_folder.HISTORY)
         remove_temporaries(self.run_dir, history)
         if not self.resumed:  # what a run stopped before its first checkpoint left
             discard_logs(self.run_dir)
             shutil.rmtree(history, ignore_errors=True)
-        if not self.resumed or run_folder.read_config(self.run_dir) != cfg:
-            run_folder.write_config(cfg, self.run_dir)
+        if not self.resumed or run_folder.read_config(self.run_dir) != self.cfg:
+            run_folder.write_config(self.cfg, self.run_dir)
         print(
             f"run folder: {self.run_dir}  (tensorboard --logdir {os.path.dirname(self.run_dir) or '.'})",
             file=sys.stderr,
         )
+
+    def _loop(self) -> None:
+        cfg = self.cfg
         title = f"{cfg.alg} {cfg.policy} {cfg.env}"
         logger = Logger(self.run_dir, cfg.total_steps, title, resume_step=self.step if self.resumed else None)
         # a resumed run starts fresh episodes, seeded by where it stopped
         self.runner.reset(seed=cfg.seed + 1_000_003 * self.update)
+        stop = StopOnInterrupt()
         try:
-            with StopOnInterrupt() as stop:
+            with stop:
                 while self.step < cfg.total_steps and not stop.requested:
                     metrics, ended = self.iterate()
                     ret, length = np.mean(self.recent, axis=0) if self.recent else (np.nan, np.nan)
@@ -134,27 +163,33 @@ class Trainer:
             if stop.requested:
                 raise KeyboardInterrupt
         finally:
+            self.stop_signal = stop.signum
             logger.close()
-            self.envs.close()
 
 
 class StopOnInterrupt:
-    """While active, the first SIGINT only sets ``requested`` (the loop then stops at its next clean
+    """While active, the first SIGINT, SIGTERM (what schedulers send before a kill) or SIGHUP (a
+    closed terminal) only sets ``requested`` and ``signum`` (the loop then stops at its next clean
     point); the second raises KeyboardInterrupt where the program is. Outside the main thread,
-    where Python cannot install handlers, SIGINT keeps its default."""
+    where Python cannot install handlers, the signals keep their defaults."""
+
+    SIGNALS = {signal.SIGINT: "Ctrl-C", signal.SIGTERM: "SIGTERM", signal.SIGHUP: "SIGHUP"}
+
+    def __init__(self) -> None:
+        self.requested, self.signum, self.previous = False, None, {}
 
     def __enter__(self) -> StopOnInterrupt:
-        self.requested, self.previous = False, None
         if threading.current_thread() is threading.main_thread():
-            self.previous = signal.signal(signal.SIGINT, self._handle)
+            self.previous = {s: signal.signal(s, self._handle) for s in self.SIGNALS}
         return self
 
     def _handle(self, signum, frame) -> None:
         if self.requested:
             raise KeyboardInterrupt
-        self.requested = True
-        print("\nCtrl-C: stopping after this update with a checkpoint (Ctrl-C again: stop now)", file=sys.stderr)
+        self.requested, self.signum = True, signum
+        name = self.SIGNALS[signum]
+        print(f"\n{name}: stopping after this update with a checkpoint ({name} again: stop now)", file=sys.stderr)
 
     def __exit__(self, *exc) -> None:
-        if self.previous is not None:
-            signal.signal(signal.SIGINT, self.previous)
+        for s, handler in self.previous.items():
+            signal.signal(s, handler)

@@ -18,6 +18,7 @@ import pytest
 
 import tests.toy_envs  # noqa: F401
 from derl_rnn import run_folder
+from derl_rnn.config import PPOConfig
 from derl_rnn.evaluate import main as evaluate
 from derl_rnn.files import KILL_POINT, TEMP_SUFFIX
 from derl_rnn.logger import read_rows
@@ -119,17 +120,26 @@ def test_a_kill_during_a_resumes_writes_loses_nothing(copy, file):
     assert steps(copy) == [STEP, 2 * STEP, 3 * STEP, 4 * STEP]
 
 
+STOPS = {  # a signal, the flags of the run it stops, its exit status
+    "SIGINT": (signal.SIGINT, [], 130),
+    "SIGTERM with an env worker": (signal.SIGTERM, ["--env-workers", "1"], 143),
+    "SIGHUP": (signal.SIGHUP, [], 129),
+}
+
+
 @pytest.mark.slow
-def test_ctrl_c_stops_with_a_checkpoint_and_exit_130(tmp_path):
+@pytest.mark.parametrize("name", STOPS)
+def test_a_stop_signal_ends_with_a_checkpoint_one_line_and_128_plus_its_number(tmp_path, name):
+    signum, flags, code = STOPS[name]
     folder = tmp_path / "r"
-    cmd = [sys.executable, "-m", "derl_rnn.run", *new_run(folder, 2000 * STEP)]
+    cmd = [sys.executable, "-m", "derl_rnn.run", *new_run(folder, 2000 * STEP, *flags)]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 180
     while time.time() < deadline and not run_folder.is_run(str(folder)):
         time.sleep(0.1)
-    proc.send_signal(signal.SIGINT)
+    proc.send_signal(signum)
     _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 130
+    assert proc.returncode == code and "Traceback" not in err, err  # the env worker exits quietly too
     (line,) = our_lines(err)
     step = saved_step(folder)
     assert f"interrupted at step {step:,}; its checkpoint at step {step:,} is intact" in line
@@ -137,6 +147,90 @@ def test_ctrl_c_stops_with_a_checkpoint_and_exit_130(tmp_path):
     assert steps(folder)[-1] == step and temporaries(folder) == []
     assert main(["--resume", str(folder), "--total-steps", str(step + STEP)]) == 0
     assert steps(folder) == list(range(STEP, step + 2 * STEP, STEP))
+
+
+def test_a_second_writer_is_refused_naming_the_first(copy, tmp_path, capsys):
+    """Another process training in the folder (here: this one, holding its lock) stops a new run
+    of that name and a resume with one line and exit 2; the launcher leaves the folder alone."""
+    from derl_rnn.studies.launcher import launch
+    from derl_rnn.studies.runs import RunSpec
+
+    before, fresh = snapshot(copy), tmp_path / "fresh"  # a run before its first checkpoint, and one after
+    locks = [run_folder.Lock(str(copy)), run_folder.Lock(str(fresh))]
+    try:
+        for argv in (new_run(fresh, 4 * STEP), ["--resume", str(copy), "--total-steps", str(4 * STEP)]):
+            assert main(argv) == 2
+            (line,) = capsys.readouterr().err.strip().splitlines()
+            assert f"is in use: process {os.getpid()} trains in it" in line
+        assert os.listdir(fresh) == [".lock"]  # nothing written
+        empty = tmp_path / "launched" / "e"  # no checkpoint yet: a launcher would restart it from scratch
+        empty.mkdir(parents=True)
+        (empty / "config.json").write_text("{}")
+        busy = run_folder.Lock(str(empty))
+        status = launch([RunSpec("e", PPOConfig(total_steps=STEP))], str(tmp_path / "launched"), workers=1)
+        assert status == {"e": 2} and (empty / "config.json").exists()
+        busy.release()
+    finally:
+        for lock in locks:
+            lock.release()
+    assert snapshot(copy) == before
+    assert main(["--resume", str(copy), "--total-steps", str(3 * STEP)]) == 0  # free again
+
+
+def test_the_lock_dies_with_its_process(tmp_path):
+    holder = "import sys, time; from derl_rnn.run_folder import Lock; Lock(sys.argv[1]); print('held', flush=True)"
+    holder += "; time.sleep(60)"
+    proc = subprocess.Popen([sys.executable, "-c", holder, str(tmp_path)], stdout=subprocess.PIPE, text=True)
+    assert proc.stdout.readline().strip() == "held" and run_folder.holder(str(tmp_path)) == proc.pid
+    proc.kill()
+    proc.wait()
+    assert run_folder.holder(str(tmp_path)) is None
+    run_folder.Lock(str(tmp_path)).release()
+
+
+ENV_FAULTS = {  # the user's env fails at its 100th step; what the one line says
+    "raise": "env 0 of 2 (tests.toy_envs:Faulty-v0) raised in step(): RuntimeError: the simulator lost its connection",
+    "nan": "env 0 of 2 returned a non-finite observation (nan at entry 1)",
+    "shape": "env 0 of 2 (tests.toy_envs:Faulty-v0) returned an observation that does not fit its space",
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("fault", ENV_FAULTS)
+def test_an_env_fault_is_the_envs_one_line_with_the_checkpoint_to_go_on_from(tmp_path, capsys, fault):
+    folder = tmp_path / "r"
+    env = ["--env", "tests.toy_envs:Faulty-v0", "--env-kwargs", json.dumps({"fault": fault, "at": 100})]
+    assert main(new_run(folder, 8 * STEP, *env)) == 1
+    (line,) = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("python -m derl_rnn.run")]
+    assert ENV_FAULTS[fault] in line, line
+    step = saved_step(folder)  # every env steps 32 a update: the 4th update meets the fault
+    assert step == 3 * STEP and f"its checkpoint at step {step:,} is intact; continue with" in line
+    assert "Traceback" in (folder / "error.log").read_text()
+
+
+@pytest.mark.slow
+def test_a_killed_launcher_takes_its_run_with_it(tmp_path):
+    """SIGKILL to the launcher: its run gets SIGTERM, stops with a checkpoint, and leaves the folder free."""
+    script = (
+        "import sys; from derl_rnn.config import PPOConfig; from derl_rnn.studies.launcher import launch; "
+        "from derl_rnn.studies.runs import RunSpec; "
+        f"cfg = PPOConfig(env='CartPole-v1', num_envs=2, steps_per_env=32, total_steps={4000 * STEP}); "
+        "launch([RunSpec('r', cfg)], sys.argv[1], workers=1)"
+    )
+    launcher = subprocess.Popen([sys.executable, "-c", script, str(tmp_path)], stdout=subprocess.DEVNULL)
+    folder = tmp_path / "r"
+    deadline = time.time() + 180
+    while time.time() < deadline and not run_folder.is_run(str(folder)):
+        time.sleep(0.1)
+    assert run_folder.holder(str(folder)) not in (None, launcher.pid)  # its run trains
+    launcher.kill()
+    launcher.wait()
+    while time.time() < deadline and run_folder.holder(str(folder)) is not None:
+        time.sleep(0.1)
+    assert run_folder.holder(str(folder)) is None
+    log = (tmp_path / "r.log").read_text()
+    assert "SIGTERM: stopping after this update with a checkpoint" in log
+    assert steps(folder)[-1] == saved_step(folder) and temporaries(folder) == []
 
 
 def test_the_second_ctrl_c_stops_at_once():
@@ -284,6 +378,9 @@ BAD_RUNS = [
     (["--cores", "999"], "--cores 999: this process may run on cores"),
     (["--total-steps", "-5"], "--total-steps must be >= 1"),
     (["--total-steps", "1000"], "not a multiple of --num-envs 16"),
+    (["--seq-len", "100", "--steps-per-env", "64"], "--seq-len 100 is longer than --steps-per-env 64"),
+    (["--num-envs", "2", "--steps-per-env", "10000000000", "--total-steps", "20000000000"], "GB free"),
+    (["--run-name", "x" * 300], "--run-name is 300 bytes long; a folder name takes at most 255"),
     (["--gamma", "2"], "--gamma must be <= 1, got 2"),
     (["--gamma", "nan"], "--gamma must be finite"),
     (["--gae-lambda", "1.5"], "--gae-lambda must be <= 1, got 1.5"),
@@ -320,6 +417,8 @@ BAD_RUNS = [
     (["--resume", "{run}", "--total-steps", "-5"], "--total-steps must be >= 1"),
     (["--resume", "{run}", "--total-steps", "65"], "not a multiple of --num-envs 2"),
     (["--resume", "{run}", "--total-steps", "64"], "is below the step 128"),
+    (["--resume", "{run}/progress.csv:gone"], "progress.csv is missing, before the checkpoint's step 128"),
+    (["--resume", "{run}/progress.csv:short"], "progress.csv ends at step 64, before the checkpoint's step 128"),
 ]
 
 
@@ -329,6 +428,14 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(copy, tmp_path, capsys,
     plain.write_text("not a folder")
     before = snapshot(tmp_path)
     flags = [f.format(run=copy, file=plain) for f in flags]
+    if flags[-1].endswith(("progress.csv:gone", "progress.csv:short")):  # a curve lost beside an intact tb/
+        path, how = flags[-1].rsplit(":", 1)
+        rows = open(path).read().splitlines(keepends=True)
+        if how == "gone":
+            os.remove(path)
+        else:
+            open(path, "w").write("".join(rows[:-1]))
+        flags[-1], before = str(copy), snapshot(tmp_path)
     try:
         code = main(flags if {"--logdir", "--resume"} & set(flags) else [*flags, "--logdir", str(logdir)])
     except SystemExit as e:  # argparse's own errors
@@ -346,6 +453,15 @@ BAD_EVALUATIONS = [
     (["{run}", "--bogus"], "--bogus"),
     ([], "RUN_DIR"),
 ]
+
+
+def test_a_suggestion_never_repeats_the_value_given():
+    from derl_rnn.config import PPOConfig
+
+    with pytest.raises(ValueError, match=r"use 16$"):
+        PPOConfig(total_steps=8, num_envs=16)
+    with pytest.raises(ValueError, match=r"use 32 or 48$"):
+        PPOConfig(total_steps=40, num_envs=16)
 
 
 @pytest.mark.parametrize("flags, needle", BAD_EVALUATIONS, ids=[" ".join(f) for f, _ in BAD_EVALUATIONS])

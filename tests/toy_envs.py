@@ -40,3 +40,24 @@ class _Multi(Countdown):
 
 
 gym.register("CountdownMulti-v0", entry_point=_Multi)
+
+
+class Faulty(Countdown):
+    """A user's env that goes wrong at its ``at``-th step (counted over its episodes): it raises,
+    returns NaN in entry 1 of its observation, or an observation of 3 entries for its 2."""
+
+    def __init__(self, fault: str = "raise", at: int = 100):
+        super().__init__(length=10)
+        self.fault, self.at, self.steps = fault, at, 0
+
+    def step(self, action):
+        self.steps += 1
+        obs, reward, terminated, truncated, info = super().step(action)
+        if self.steps >= self.at:
+            if self.fault == "raise":
+                raise RuntimeError("the simulator lost its connection")
+            obs = np.array([obs[0], np.nan], np.float32) if self.fault == "nan" else np.zeros(3, np.float32)
+        return obs, reward, terminated, truncated, info
+
+
+gym.register("Faulty-v0", entry_point=Faulty)

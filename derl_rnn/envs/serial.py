@@ -21,6 +21,10 @@ from derl_rnn.envs.spec import EnvSpec
 from derl_rnn.spaces import Obs, allocate, concat, map_obs, put
 
 
+class EnvError(RuntimeError):
+    """The user's env failed: it raised, or returned an observation of another shape than its space's."""
+
+
 class VecStep(NamedTuple):
     """What ``n`` envs return for one step of theirs. An observation is (n, ...) arrays: one, or a
     dict of them for a Dict or Tuple space (``spaces``)."""
@@ -59,6 +63,7 @@ class SerialEnvs:
 
     def __init__(self, num_envs: int, spec: EnvSpec):
         self.envs = [make_env(spec) for _ in range(num_envs)]
+        self.id = spec.id
         self.num_envs, self.groups = num_envs, [(0, num_envs)]
         self.single_observation_space = space = self.envs[0].observation_space
         self.single_action_space = self.envs[0].action_space
@@ -71,23 +76,37 @@ class SerialEnvs:
     def reset(self, seed: int | None = None) -> Obs:
         """Env i gets seed + i (None: each its own next episode)."""
         seeds = [None] * self.num_envs if seed is None else [seed + i for i in range(self.num_envs)]
-        obs = self._empty()
-        for i, (env, s) in enumerate(zip(self.envs, seeds)):
-            put(obs, i, env.reset(seed=s)[0])
+        obs, i = self._empty(), 0
+        try:
+            for i, (env, s) in enumerate(zip(self.envs, seeds)):
+                put(obs, i, env.reset(seed=s)[0])
+        except Exception as e:
+            raise self._failed(i, "reset()", e) from e
         return obs
+
+    def _failed(self, i: int, call: str, e: Exception) -> EnvError:
+        """What env ``i`` raising ``e`` in ``call`` is to the user: one line naming the env."""
+        where = f"env {i} of {self.num_envs} ({self.id})"
+        if isinstance(e, ValueError) and "broadcast" in str(e):  # from put: the observation's shape
+            return EnvError(f"{where} returned an observation that does not fit its space: {e}")
+        return EnvError(f"{where} raised in {call}: {type(e).__name__}: {e}")
 
     def send(self, group: int, actions: np.ndarray) -> None:
         n = self.num_envs
         obs, final_obs = self._empty(), self._empty(np.zeros)
         reward, terminated, truncated = np.empty(n), np.empty(n, bool), np.empty(n, bool)
         ret, length = np.zeros(n), np.zeros(n, np.int64)
-        for i, env in enumerate(self.envs):
-            o, reward[i], terminated[i], truncated[i], info = env.step(actions[i])
-            if terminated[i] or truncated[i]:
-                put(final_obs, i, o)
-                ret[i], length[i] = info["episode"]["r"], info["episode"]["l"]
-                o = env.reset()[0]
-            put(obs, i, o)
+        i = 0
+        try:  # around the loop, not each step: free where nothing fails
+            for i, env in enumerate(self.envs):
+                o, reward[i], terminated[i], truncated[i], info = env.step(actions[i])
+                if terminated[i] or truncated[i]:
+                    put(final_obs, i, o)
+                    ret[i], length[i] = info["episode"]["r"], info["episode"]["l"]
+                    o = env.reset()[0]
+                put(obs, i, o)
+        except Exception as e:
+            raise self._failed(i, "step()", e) from e
         self._stepped = VecStep(obs, reward, terminated, truncated, ret, length, final_obs)
 
     def receive(self, group: int) -> VecStep:

@@ -62,7 +62,7 @@ def serve(fd: int) -> None:
                 conn.send((True, out))
             except Exception as e:  # the parent raises it, naming the worker
                 conn.send((False, f"{type(e).__name__}: {e}"))
-    except EOFError:
+    except (EOFError, OSError):  # the trainer is gone: nothing to say
         pass
     finally:
         envs.close()

@@ -17,6 +17,7 @@ import time
 from collections.abc import Callable, Mapping
 from typing import Any
 
+from derl_rnn import run_folder
 from derl_rnn.cli import Parser, positive_int
 from derl_rnn.compile_cache import with_cache
 from derl_rnn.cpu import CAN_PIN, usable_cores
@@ -54,7 +55,7 @@ def launch(
     for spec in specs:
         try:
             args = plan(spec, root)
-        except ValueError as e:  # a corrupt folder: the user decides what to do with it
+        except (ValueError, run_folder.Busy) as e:  # a corrupt or busy folder: the user decides what to do
             print(f"{spec.name}: {e}; left as it is", flush=True)
             status[spec.name] = 2
             continue

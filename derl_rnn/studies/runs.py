@@ -29,6 +29,7 @@ from collections.abc import Mapping
 from derl_rnn import run_folder
 from derl_rnn.cli import to_argv
 from derl_rnn.config import TrainConfig
+from derl_rnn.run import DIE_WITH_PARENT
 
 
 @dataclasses.dataclass(frozen=True)
@@ -44,6 +45,7 @@ def plan(spec: RunSpec, root: str) -> list[str] | None:
     """The ``derl_rnn.run`` arguments that bring ``spec`` to its total, or None when it is finished."""
     run_dir = os.path.join(root, spec.name)
     total = spec.config.total_steps
+    run_folder.check_free(run_dir)  # Busy: a run still trains there (an earlier launcher's orphan, say)
     if run_folder.is_run(run_dir):
         if run_folder.saved_step(run_dir) >= total:
             return None
@@ -79,8 +81,14 @@ def request_stop(root: str, name: str) -> None:
 
 def run_to_total(spec: RunSpec, root: str, env: Mapping[str, str], where: str = "") -> tuple[bool, int]:
     """Bring ``spec`` to its total now -> (whether it resumed, exit status; 0 when already finished).
-    ``env`` is added to the run's environment; ``where`` (the machine) goes into its log."""
-    args = plan(spec, root)
+    ``env`` is added to the run's environment; ``where`` (the machine) goes into its log. The run
+    gets SIGTERM (and stops with a checkpoint) if this process dies first (``run.DIE_WITH_PARENT``)."""
+    try:
+        args = plan(spec, root)
+    except run_folder.Busy as e:  # taken since the launcher looked
+        with open(os.path.join(root, spec.name + ".log"), "a") as log:
+            log.write(f"not started: {e}\n")
+        return False, 2
     if args is None:
         return False, 0
     stop = os.path.join(root, spec.name + STOP_SUFFIX)
@@ -89,7 +97,8 @@ def run_to_total(spec: RunSpec, root: str, env: Mapping[str, str], where: str = 
     with open(os.path.join(root, spec.name + ".log"), "a") as log:
         log.write(f"$ python -m derl_rnn.run {' '.join(args)}{f'  # on {where}' if where else ''}\n")
         log.flush()
-        run = subprocess.Popen([*RUN, *args], stdout=log, stderr=subprocess.STDOUT, env={**os.environ, **env})
+        run_env = {**os.environ, **env, DIE_WITH_PARENT: "1"}
+        run = subprocess.Popen([*RUN, *args], stdout=log, stderr=subprocess.STDOUT, env=run_env)
         while True:
             try:
                 return args[0] == "--resume", run.wait(timeout=1)
