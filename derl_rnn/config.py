@@ -31,6 +31,7 @@ POLICY_KINDS = ("mlp", *CELL_KINDS)
 SOLVERS = ("euler", "rk4", "semi_implicit", "dopri")
 GRADS = ("bptt", "adjoint")
 REWARDS = ("env", "cartpole-report")
+WIRINGS = ("full", "random", "ncp", "autoncp")  # ncps's, for the synaptic LTC (derl_rnn/cells/wiring.py)
 
 
 def option(
@@ -208,6 +209,14 @@ class TrainConfig:
     obs_extras: bool = option(
         False, "also observe the previous action and reward (parts prev_action, prev_reward; 0 at an episode's start)"
     )
+    wiring: str = option(
+        "",
+        "the synaptic LTC's wiring (ncps's): full, random, ncp or autoncp ('' = every synapse)",
+        choices=("", *WIRINGS),
+    )
+    wiring_args: dict = option(
+        {}, "the wiring's arguments by ncps's names, as JSON, e.g. '{\"output_size\": 1, \"sparsity_level\": 0.5}'"
+    )
     reward: str = option("env", "env, or cartpole-report: -2 on failure, else 1 - q*u^2", choices=REWARDS)
     control_penalty: float = option(0.2, "q of the cart-pole-report reward", low=0)
     lr: float | None = option(None, "learning rate", low=0, low_open=True, kind=float)
@@ -282,7 +291,16 @@ class TrainConfig:
             unused.update(dict.fromkeys(("rtol", "atol"), f"it applies to --solver dopri, not {self.ode.solver}"))
         if self.reward != "cartpole-report":
             unused["control_penalty"] = f"it applies to --reward cartpole-report, not {self.reward}"
+        if "ltc_synaptic" not in kinds:
+            unused["wiring"] = unused["wiring_args"] = f"it applies to the synaptic LTC (ltc_synaptic), not to {nets}"
+        elif not self.wiring:
+            unused["wiring_args"] = "it applies to a --wiring"
         return unused
+
+    @property
+    def wiring_spec(self) -> dict | None:
+        """The synaptic LTC's ``wiring`` argument (``cells.wiring.make_wiring``'s), or None."""
+        return {"kind": self.wiring, **self.wiring_args} if self.wiring else None
 
     def to_dict(self) -> dict[str, Any]:
         """What ``config.json`` holds: every field, the algorithm's name first."""

@@ -27,14 +27,14 @@ tfd = tfp.distributions
 class Encoder(keras.layers.Layer):
     """Encoded observation (and inner state) -> features: an MLP, or one step / an unroll of a cell."""
 
-    def __init__(self, kind: str, units: int, ode: OdeOptions | None = None, **kwargs):
+    def __init__(self, kind: str, units: int, ode: OdeOptions | None = None, wiring: dict | None = None, **kwargs):
         super().__init__(**kwargs)
         self.kind = kind
         if kind == "mlp":
             self.hidden = [keras.layers.Dense(units, activation="tanh", name=f"{self.name}_dense{i}") for i in range(2)]
             self.sizes: list[int] = []
         else:
-            self.cell = make_cell(kind, units, ode, name=f"{self.name}_cell")
+            self.cell = make_cell(kind, units, ode, name=f"{self.name}_cell", wiring=wiring)
             size = self.cell.state_size
             self.sizes = [size] if isinstance(size, int) else list(size)
             # a loop, not unrolled: the same speed, and XLA compiles a loop much faster than its unrolling
@@ -80,6 +80,7 @@ class ActorCritic(keras.Model):
         critic: str,
         units: int,
         ode: OdeOptions | None = None,
+        wiring: dict | None = None,
         **kwargs,
     ):
         super().__init__(**{"name": "policy", **kwargs})  # a fixed name: checkpoints key on variable paths
@@ -87,12 +88,13 @@ class ActorCritic(keras.Model):
         out_dim = action_size(action_space)
         self._parts = tuple(parts.items()) if isinstance(parts, dict) else parts  # untracked by Keras
         self.encoder = ObsEncoder(parts, name="obs_encoder")
-        self.actor = Encoder(actor, units, ode, name="actor")
+        wired = lambda kind: wiring if kind == "ltc_synaptic" else None  # noqa: E731 - the synaptic LTCs
+        self.actor = Encoder(actor, units, ode, wired(actor), name="actor")
         self.pi_head = keras.layers.Dense(
             out_dim, kernel_initializer=keras.initializers.Orthogonal(0.01), name="pi_head"
         )
         self.has_critic = critic != "none"
-        self.critic = Encoder(critic, units, ode, name="critic") if self.has_critic else None
+        self.critic = Encoder(critic, units, ode, wired(critic), name="critic") if self.has_critic else None
         self.v_head = keras.layers.Dense(1, name="v_head") if self.has_critic else None
         if self.action.kind == "box":
             self.log_std = self.add_weight(shape=(out_dim,), initializer="zeros", name="log_std")
@@ -201,7 +203,8 @@ class ActorCritic(keras.Model):
 
 
 def build_policy(cfg: TrainConfig, observation_space: gym.Space, action_space: gym.Space) -> ActorCritic:
-    """The policy a config describes (``cfg.policy``, ``cfg.critic``, ``cfg.units``, ``cfg.ode``) for the
-    spaces of an env that ``envs.make_env`` made."""
+    """The policy a config describes (``cfg.policy``, ``cfg.critic``, ``cfg.units``, ``cfg.ode``, its
+    wiring) for the spaces of an env that ``envs.make_env`` made."""
     actor, critic = cfg.actor_critic
-    return ActorCritic(obs_parts(observation_space), action_space, actor, critic, cfg.units, cfg.ode)
+    parts = obs_parts(observation_space)
+    return ActorCritic(parts, action_space, actor, critic, cfg.units, cfg.ode, cfg.wiring_spec)

@@ -29,6 +29,10 @@ CASES = {
     "ltc-semi_implicit": ["--policy", "ltc", "--solver", "semi_implicit"],
     "ctrnn-euler-adjoint": ["--policy", "ctrnn", "--solver", "euler", "--grad", "adjoint"],
     "gru-discrete": ["--policy", "gru", "--env", "CartPole-v1", "--norm-obs", "false"],
+    "ltc_synaptic-autoncp": [
+        *("--policy", "ltc_synaptic", "--solver", "semi_implicit", "--critic", "mlp"),
+        *("--wiring", "autoncp", "--wiring-args", '{"output_size": 2, "seed": 3}'),
+    ],
 }
 
 # Rolls each exported policy in its env with TensorFlow and gymnasium alone. derl_rnn cannot be

@@ -28,6 +28,7 @@ from derl_rnn.cells.ltc import LTCCell
 from derl_rnn.cells.ltc_centred import CentredLTCCell
 from derl_rnn.cells.ltc_synaptic import SynapticLTCCell
 from derl_rnn.cells.node import NeuralODECell, RNNODECell
+from derl_rnn.cells.wiring import check_arguments, motor_count
 from derl_rnn.config import CELL_KINDS, OdeOptions
 from derl_rnn.config import ODE_CELLS as ODE_CELL_KINDS
 
@@ -58,12 +59,28 @@ __all__ = [
 
 
 def make_cell(
-    kind: str, units: int, ode: OdeOptions | None = None, name: str | None = None, **overrides: Any
+    kind: str,
+    units: int,
+    ode: OdeOptions | None = None,
+    name: str | None = None,
+    wiring: dict | None = None,
+    **overrides: Any,
 ) -> keras.layers.Layer:
     """Build the cell called ``kind`` with ``ode`` (default ``OdeOptions()``) and ``overrides`` of its
     fields; the options only matter to ODE cells (cfc takes dt), but are checked for every kind.
-    ``name`` (Keras's layer name) makes its variables' paths, which checkpoints key on, stable."""
+    ``name`` (Keras's layer name) makes its variables' paths, which checkpoints key on, stable.
+    ``wiring`` (``cells.wiring.make_wiring``'s arguments) wires a synaptic LTC."""
     options = dataclasses.replace(ode or OdeOptions(), **overrides)
+    if wiring is not None:
+        if kind != "ltc_synaptic":
+            raise ValueError(f"--wiring wires the synaptic LTC (ltc_synaptic), not {kind!r}")
+        try:
+            motor_count(units, **wiring)
+            check_arguments(units, **wiring)
+        except TypeError as e:  # an argument the wiring does not take
+            args = {k: v for k, v in wiring.items() if k != "kind"}
+            raise ValueError(f"--wiring-args {args} do not fit --wiring {wiring['kind']}: {e}") from None
+        return SynapticLTCCell(units, name=name, wiring=wiring, **dataclasses.asdict(options))
     if kind == "gru":
         return keras.layers.GRUCell(units, name=name)
     if kind == "lstm":

@@ -20,10 +20,11 @@ so that the same arguments give ncps's matrices (``tests/test_ltc_synaptic.py``)
 from __future__ import annotations
 
 import dataclasses
+import inspect
 
 import numpy as np
 
-WIRINGS = ("full", "random", "ncp", "autoncp")
+from derl_rnn.config import WIRINGS
 
 
 @dataclasses.dataclass(frozen=True)
@@ -151,6 +152,11 @@ def _autoncp(units, n_in, output_size, sparsity_level=0.5, seed=22222):
 
 
 _BUILDERS = {"full": _full, "random": _random, "ncp": _ncp, "autoncp": _autoncp}
+
+
+def check_arguments(units: int, kind: str = "full", **params) -> None:
+    """A TypeError naming an argument that the wiring ``kind`` does not take, before any is built."""
+    inspect.signature(_BUILDERS[kind]).bind(units, 1, **params)
 
 
 def motor_count(units: int, kind: str = "full", **params) -> int:
