@@ -91,3 +91,41 @@ def test_a_pruned_trial_gets_a_stop_request_and_its_run_stops(tmp_path, monkeypa
     start = time.time()
     resumed, code = runs.run_to_total(runs.RunSpec("new", PPOConfig(total_steps=1024)), root, {})
     assert not resumed and code != 0 and 1 < time.time() - start < 30
+
+
+@pytest.mark.slow
+def test_a_killed_search_resumes_its_running_trial(tmp_path):
+    """SIGKILL to the driver mid-trial: its run stops with a checkpoint (it dies with its launcher),
+    and a relaunch trains that same trial on from there instead of leaving it RUNNING."""
+    import signal
+    import subprocess
+
+    from derl_rnn import run_folder
+
+    space = tmp_path / "space.json"
+    space.write_text(json.dumps({"lr": {"low": 1e-4, "high": 3e-3, "log": True}}))
+    root = tmp_path / "runs"
+    flags = ["--space", str(space), "--root", str(root), "--seed", "0", "--trials", "1", "--workers", "1"]
+    total = 128 * 100
+    fixed = [*FIXED, "--total-steps", str(total), "--save-every", "1"]
+    driver = subprocess.Popen([sys.executable, "-m", "derl_rnn.tune", *flags, *fixed], stdout=subprocess.DEVNULL)
+    run_dir = root / "trial-0000"
+    deadline = time.time() + 180
+    while time.time() < deadline and not run_folder.is_run(str(run_dir)):
+        time.sleep(0.2)
+    os.kill(driver.pid, signal.SIGKILL)
+    driver.wait()
+    while time.time() < deadline and run_folder.holder(str(run_dir)) is not None:
+        time.sleep(0.2)
+    stopped_at = run_folder.saved_step(str(run_dir))
+    assert 0 < stopped_at < total
+    journal = optuna.storages.JournalStorage(optuna.storages.journal.JournalFileBackend(str(root / "study.journal")))
+    (left,) = optuna.load_study(study_name="derl_rnn", storage=journal).trials
+    assert left.state == optuna.trial.TrialState.RUNNING
+    out = subprocess.run([sys.executable, "-m", "derl_rnn.tune", *flags, *fixed], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "trial 0: left running by a driver that stopped; resumed" in out.stdout
+    assert "trial-0000: resumed, exit 0" in out.stdout
+    (done,) = optuna.load_study(study_name="derl_rnn", storage=journal).trials
+    assert done.state == optuna.trial.TrialState.COMPLETE and done.params == left.params
+    assert run_folder.saved_step(str(run_dir)) == total

@@ -36,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from derl_rnn import run_folder
 from derl_rnn.cli import Parser, parse_config, positive_int
 from derl_rnn.config import TrainConfig, from_dict
 from derl_rnn.quiet import import_tensorflow
@@ -135,12 +136,33 @@ class Watch:
                     break
 
 
-def run_batch(study: Any, args: argparse.Namespace, base: TrainConfig, space: dict, root: str, size: int) -> None:
-    """Ask ``size`` trials, train them together through the launcher while watching their curves, tell the results."""
+def orphans(study: Any, base: TrainConfig, root: str, size: int) -> dict[str, tuple[Any, TrainConfig]]:
+    """Up to ``size`` RUNNING trials that no process trains, because their driver was killed: run
+    folder name -> (the trial, to report to and tell, its config). Such a trial's run folder exists
+    and is free (its run stopped with a checkpoint, or was killed: the lock died with it); a trial
+    whose run has not made its folder yet is some live driver's."""
     import optuna
 
-    asked = {}
-    for _ in range(size):
+    found = {}
+    for frozen in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,)):
+        name = f"trial-{frozen.number:04d}"
+        run_dir = os.path.join(root, name)
+        if not os.path.isdir(run_dir) or run_folder.holder(run_dir) is not None:
+            continue
+        found[name] = (optuna.trial.Trial(study, frozen._trial_id), trial_config(base, frozen.params))
+        print(f"trial {frozen.number}: left running by a driver that stopped; resumed", flush=True)
+        if len(found) == size:
+            break
+    return found
+
+
+def run_batch(study: Any, args: argparse.Namespace, base: TrainConfig, space: dict, root: str, size: int) -> None:
+    """Take up to ``size`` trials (those a killed driver left first, then new ones), train them together
+    through the launcher while watching their curves, tell the results."""
+    import optuna
+
+    asked = orphans(study, base, root, size)
+    for _ in range(size - len(asked)):
         trial = study.ask()
         try:
             config = trial_config(base, suggest(trial, space))
