@@ -19,6 +19,14 @@ WORKERS = 4
 
 def pytest_configure(config):
     config.addinivalue_line("markers", "slow: trains for seconds; the quick loop leaves it out (-m 'not slow')")
+    if getattr(config, "workerinput", {}).get("loadgroup"):  # a worker parses the command line, not our -n
+        config.option.loadgroup = True
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_configure_node(node):
+    """xdist's, on the main process: tell each worker to report the groups, as ``--dist loadgroup`` would."""
+    node.workerinput["loadgroup"] = node.config.option.dist == "loadgroup"
 
 
 # files whose module fixtures train: all of a file's tests on one worker, so the fixture trains once

@@ -321,7 +321,7 @@ def test_masked_weights_stay_zero_through_training(positive):
     seq, v0 = data(dtype=np.float32)
     rnn = keras.layers.RNN(cell, return_sequences=True)
     rnn(seq)
-    masks = {n: cell.masks[n[: -len("w")]].numpy() for n in ("w", "sensory_w")}
+    masks = {n: cell.masks[n[: -len("w")]] for n in ("w", "sensory_w")}
     assert 0 < masks["w"].mean() < 0.6 and cell.output_size == 2
     before = {n: cell.param(n).numpy() for n in masks}
     opt = keras.optimizers.Adam(learning_rate=0.05)

@@ -48,6 +48,7 @@ sigmoid and two weighted sums over the presynaptic neurons.
 """
 
 import keras
+import numpy as np
 import tensorflow as tf
 
 from derl_rnn.cells.ode import OdeCell, Params, integrate
@@ -120,7 +121,8 @@ class SynapticLTCCell(OdeCell):
         if self.wiring is not None:
             wired = make_wiring(n, n_in, **self.wiring)
             polarity = {"": wired.adjacency, "sensory_": wired.sensory}
-            self.masks = {k: tf.constant(abs(m), self.compute_dtype) for k, m in polarity.items()}
+            # numpy, not tensors: constants inside each graph, which an ONNX export keeps as such
+            self.masks = {k: np.abs(m).astype(self.compute_dtype) for k, m in polarity.items()}
         for name in ("gleak", "vleak", "cm"):
             setattr(self, f"_{name}", self._uniform(name, (n,)))
         for prefix, rows in (("", n), ("sensory_", n_in)):
