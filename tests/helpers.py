@@ -32,6 +32,37 @@ def saved_run(run_dir, *flags: str, edit=None) -> str:
     return str(run_dir)
 
 
+def np_integrate(flow, x, solver: str, unfolds: int, dt: float, implicit) -> np.ndarray:
+    """One env step of ``dx/dt = flow(x)`` in numpy: ``unfolds`` sub-steps of euler or rk4, or of
+    ``implicit(x, h)`` (the cell's semi-implicit step); dopri: fine rk4, as the exact solution."""
+    if solver == "dopri":
+        solver, unfolds = "rk4", 2000
+    h = dt / unfolds
+    for _ in range(unfolds):
+        if solver == "euler":
+            x = x + h * flow(x)
+        elif solver == "rk4":
+            k1 = flow(x)
+            k2 = flow(x + h / 2 * k1)
+            k3 = flow(x + h / 2 * k2)
+            k4 = flow(x + h * k3)
+            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        else:
+            x = implicit(x, h)
+    return x
+
+
+def assert_keras_file_round_trip(cell, seq: np.ndarray, folder) -> None:
+    """A model with RNN(cell) saved to .keras loads with the cell's options and gives identical outputs."""
+    model = keras.Sequential(
+        [keras.Input(seq.shape[1:]), keras.layers.RNN(cell, return_sequences=True), keras.layers.Dense(2)]
+    )
+    model.save(folder / "m.keras")
+    loaded = keras.saving.load_model(folder / "m.keras")
+    assert loaded.layers[0].cell.get_config() == cell.get_config()
+    np.testing.assert_array_equal(loaded(seq).numpy(), model(seq).numpy())
+
+
 def directional_derivatives(loss_and_grads, cell, seq, x0, eps: float = 1e-6) -> tuple[float, float]:
     """(analytic, central-difference) derivative of the loss along one random direction in
     (inputs, initial state, every trainable weight); ``loss_and_grads(cell, seq, x0)`` returns

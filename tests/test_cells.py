@@ -12,7 +12,7 @@ import pytest
 import tensorflow as tf
 
 from derl_rnn.cells import CELL_KINDS, make_cell
-from tests.helpers import directional_derivatives, loss_and_grads
+from tests.helpers import assert_keras_file_round_trip, directional_derivatives, loss_and_grads, np_integrate
 
 ODE_KINDS = ("ltc", "ltc_tanh", "ltc_centred", "ctrnn", "node", "rnnode")
 N_IN, UNITS, BATCH, SEQ = 3, 4, 2, 3
@@ -57,23 +57,12 @@ def ltc_activation(kind, pre):
 
 def np_step(kind, w, x, inputs, solver, unfolds, dt=1.0):
     """One env step in numpy: the same scheme, or fine rk4 as the exact solution."""
-    if solver == "dopri":
-        solver, unfolds = "rk4", 2000
-    h = dt / unfolds
-    f = lambda v: np_flow(kind, w, v, inputs)
-    for _ in range(unfolds):
-        if solver == "euler":
-            x = x + h * f(x)
-        elif solver == "rk4":
-            k1 = f(x)
-            k2 = f(x + h / 2 * k1)
-            k3 = f(x + h / 2 * k2)
-            k4 = f(x + h * k3)
-            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        else:
-            g = ltc_activation(kind, inputs @ w["w_in"] + x @ w["w_rec"] + w["bias"])
-            x = (x + h * (g * w["reversal"] + ltc_rest(kind, w))) / (1 + h * (ltc_decay(kind, w) + g))
-    return x
+
+    def implicit(x, h):
+        g = ltc_activation(kind, inputs @ w["w_in"] + x @ w["w_rec"] + w["bias"])
+        return (x + h * (g * w["reversal"] + ltc_rest(kind, w))) / (1 + h * (ltc_decay(kind, w) + g))
+
+    return np_integrate(lambda v: np_flow(kind, w, v, inputs), x, solver, unfolds, dt, implicit)
 
 
 def weights_of(cell):
@@ -223,14 +212,7 @@ def test_keras_file_round_trip(kind, tmp_path):
     """A model with RNN(cell) saved to .keras loads with its options and gives identical outputs."""
     keras.utils.set_random_seed(0)
     cell = make_cell(kind, UNITS, solver="euler", unfolds=3, rtol=1e-4)
-    model = keras.Sequential(
-        [keras.Input((SEQ, N_IN)), keras.layers.RNN(cell, return_sequences=True), keras.layers.Dense(2)]
-    )
-    seq = data(dtype=np.float32)[0]
-    model.save(tmp_path / "m.keras")
-    loaded = keras.saving.load_model(tmp_path / "m.keras")
-    assert loaded.layers[0].cell.get_config() == cell.get_config()
-    np.testing.assert_array_equal(loaded(seq).numpy(), model(seq).numpy())
+    assert_keras_file_round_trip(cell, data(dtype=np.float32)[0], tmp_path)
 
 
 @pytest.mark.parametrize("kind", CELL_KINDS)

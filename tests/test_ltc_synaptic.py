@@ -13,7 +13,7 @@ import tensorflow as tf
 
 from derl_rnn.cells import SynapticLTCCell, make_cell
 from derl_rnn.cells.ltc_synaptic import POSITIVE_WEIGHTS, RANGES
-from tests.helpers import directional_derivatives, loss_and_grads
+from tests.helpers import assert_keras_file_round_trip, directional_derivatives, loss_and_grads, np_integrate
 
 N_IN, UNITS, BATCH, SEQ = 3, 4, 2, 3
 SOLVERS = ("euler", "rk4", "semi_implicit", "dopri")
@@ -54,23 +54,12 @@ def np_flow(p, v, inputs, eps=1e-8):
 
 def np_step(p, v, inputs, solver, unfolds=6, dt=1.0, eps=1e-8):
     """One env step: the same scheme, or fine rk4 as the exact solution (for dopri)."""
-    if solver == "dopri":
-        solver, unfolds = "rk4", 2000
-    h = dt / unfolds
-    f = lambda x: np_flow(p, x, inputs, eps)
-    for _ in range(unfolds):
-        if solver == "euler":
-            v = v + h * f(v)
-        elif solver == "rk4":
-            k1 = f(v)
-            k2 = f(v + h / 2 * k1)
-            k3 = f(v + h / 2 * k2)
-            k4 = f(v + h * k3)
-            v = v + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        else:
-            ge, g = np_currents(p, v, inputs)
-            v = (p["cm"] / h * v + ge) / (p["cm"] / h + g + eps)
-    return v
+
+    def implicit(v, h):
+        ge, g = np_currents(p, v, inputs)
+        return (p["cm"] / h * v + ge) / (p["cm"] / h + g + eps)
+
+    return np_integrate(lambda x: np_flow(p, x, inputs, eps), v, solver, unfolds, dt, implicit)
 
 
 def build_cell(dtype="float64", seed=0, units=UNITS, positive="clip", **options):
@@ -243,14 +232,7 @@ def test_keras_file_round_trip(tmp_path):
     keras.utils.set_random_seed(0)
     wiring = dict(kind="autoncp", output_size=2, seed=4)
     cell = SynapticLTCCell(8, solver="semi_implicit", unfolds=3, positive="softplus", wiring=wiring)
-    model = keras.Sequential(
-        [keras.Input((SEQ, N_IN)), keras.layers.RNN(cell, return_sequences=True), keras.layers.Dense(2)]
-    )
-    seq = data(dtype=np.float32)[0]
-    model.save(tmp_path / "m.keras")
-    loaded = keras.saving.load_model(tmp_path / "m.keras")
-    assert loaded.layers[0].cell.get_config() == cell.get_config()
-    np.testing.assert_array_equal(loaded(seq).numpy(), model(seq).numpy())
+    assert_keras_file_round_trip(cell, data(dtype=np.float32)[0], tmp_path)
 
 
 @pytest.mark.parametrize("options,message", [(dict(positive="abs"), "positive"), (dict(epsilon=-1.0), "epsilon")])
