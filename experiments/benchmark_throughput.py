@@ -1,6 +1,9 @@
-"""Env steps per second: raw vector env, rollout with the policy, end-to-end training.
+"""Env steps per second: MuJoCo's own step, raw vector env, rollout with the policy, training.
 
-Each row's raw rate is its simulator stepped with random actions in this process: gymnasium's
+"mujoco/s" is the limit: the same model's ``MjData`` for every env stepped in C by
+``mujoco.rollout`` on one thread, with random controls held for the env's frame skip, and no
+Python around it (no observations, rewards or resets); every other rate is given against it
+too. Each row's raw rate is its simulator stepped with random actions in this process: gymnasium's
 ``SyncVectorEnv``, or EnvPool's own pool for the ``envpool`` rows. The rollout and training
 rates of that (policy, envs, ``--workers`` entry) are measured right after it, so the ratios
 rollout/raw and training/raw are what to compare across machines. "serial/s" is the raw rate
@@ -68,6 +71,28 @@ def raw_rate(env: str, num_envs: int, repeats: int, stepper: str = "gymnasium") 
     return rate
 
 
+def mujoco_rate(env: str, num_envs: int, repeats: int) -> float:
+    """Env steps/s of MuJoCo alone for ``num_envs`` copies of ``env``'s model (NaN if it has none)."""
+    import mujoco
+    from mujoco import rollout
+
+    probe = make_vec_env(EnvSpec(env), 1).envs[0].unwrapped
+    if not hasattr(probe, "model"):
+        return float("nan")
+    model, data, skip = probe.model, mujoco.MjData(probe.model), probe.frame_skip
+    mujoco.mj_forward(model, data)
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state = np.empty(mujoco.mj_stateSize(model, spec))
+    mujoco.mj_getState(model, data, state, spec)
+    steps_per_env = 2048 // num_envs
+    low, high = model.actuator_ctrlrange.T
+    rng = np.random.default_rng(0)
+    control = np.repeat(rng.uniform(low, high, (num_envs, steps_per_env, model.nu)), skip, axis=1)
+    initial = np.tile(state, (num_envs, 1))
+    run = lambda: rollout.rollout(model, data, initial, control, initial_warmstart=None)  # noqa: E731
+    return median_rate(run, steps_per_env * num_envs, repeats)
+
+
 def measure(policy: str, num_envs: int, setup: str, env: str, repeats: int, extra: list[str]) -> dict[str, float]:
     """``setup``: a number of env workers, or envpool."""
     steps_per_env = 2048 // num_envs  # same 2048-step rollout as the default PPO settings
@@ -115,18 +140,21 @@ def main() -> None:
     p.add_argument("--extra", default="", help="more derl_rnn.run flags, e.g. '--solver euler'")
     a = p.parse_args()
     print(
-        f"{'policy':8}{'envs':>5}{'workers':>8}{'raw/s':>10}{'serial/s':>10}{'rollout/s':>11}{'train/s':>10}{'rollout/raw':>13}"
-        f"{'train/raw':>11}{'first update s':>16}{'rollout s':>11}{'update s':>10}"
+        f"{'policy':8}{'envs':>5}{'workers':>8}{'mujoco/s':>10}{'raw/s':>10}{'serial/s':>10}{'rollout/s':>11}"
+        f"{'train/s':>10}{'raw/mj':>8}{'rollout/mj':>11}{'train/mj':>10}{'rollout/raw':>13}{'train/raw':>11}"
+        f"{'first update s':>16}{'rollout s':>11}{'update s':>10}"
     )
     for policy in a.policies.split(","):
         for n in map(int, a.envs.split(",")):
             for workers in (w for w in a.workers.split(",") if w == "envpool" or int(w) <= n):
                 envpool = workers == "envpool"
+                mj = mujoco_rate(a.env, n, a.repeats)
                 raw = raw_rate(a.env, n, a.repeats, "envpool" if envpool else "gymnasium")  # each against its own
                 serial = float("nan") if envpool else raw_rate(a.env, n, a.repeats, "serial")
                 r = measure(policy, n, workers, a.env, a.repeats, a.extra.split())
                 print(
-                    f"{policy:8}{n:>5}{workers:>8}{raw:>10,.0f}{serial:>10,.0f}{r['rollout']:>11,.0f}{r['train']:>10,.0f}"
+                    f"{policy:8}{n:>5}{workers:>8}{mj:>10,.0f}{raw:>10,.0f}{serial:>10,.0f}{r['rollout']:>11,.0f}"
+                    f"{r['train']:>10,.0f}{raw / mj:>8.2f}{r['rollout'] / mj:>11.2f}{r['train'] / mj:>10.2f}"
                     f"{r['rollout'] / raw:>13.2f}{r['train'] / raw:>11.2f}{r['first']:>16.1f}"
                     f"{r['rollout_s']:>11.3f}{r['update_s']:>10.3f}",
                     flush=True,
