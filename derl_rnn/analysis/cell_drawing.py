@@ -6,7 +6,10 @@ W_out) on the right. Every connection is drawn with width and colour by its weig
 relative to the strongest of its kind (W_in, W_rec, W_out), so each kind reads on its
 own scale; connections under ``min_weight`` of that are left out to keep 32-neuron
 cells legible. Neurons are coloured by their time constant tau, which only the
-continuous-time cells with a leak (LTC, CT-RNN) have.
+continuous-time cells with a leak (LTC, CT-RNN, the synaptic LTC: cm / gleak) have. A
+synaptic LTC's synapse is drawn with its weight w signed by its reversal potential
+(excitatory +, inhibitory -); a wired one's neurons stand in columns by group (inter,
+command, motor) instead of on a circle.
 """
 
 from __future__ import annotations
@@ -18,14 +21,28 @@ from matplotlib.patches import Circle, FancyArrowPatch
 
 from derl_rnn.analysis.agent import Agent
 from derl_rnn.analysis.figures import obs_names, save_figure
+from derl_rnn.cells.ltc_synaptic import SynapticLTCCell
+from derl_rnn.cells.wiring import make_wiring
 
 WEIGHT_CMAP = cm.coolwarm
 TAU_CMAP = cm.viridis
 
 
+GROUP_COLUMNS = {"inter": 1.2, "command": 2.2, "motor": 3.2}  # x of a wired cell's neuron groups
+
+
 def cell_weights(agent: Agent) -> dict[str, np.ndarray]:
-    """-> w_in (inputs, N), w_rec (N from, N to), w_out (N, outputs), tau (N,) of the actor's cell."""
+    """-> w_in (inputs, N), w_rec (N from, N to), w_out (N, outputs), tau (N,) of the actor's cell,
+    and its wiring's groups (group -> neuron indices; empty but for a wired synaptic LTC)."""
     cell = getattr(agent.policy.actor, "cell", None)
+    if isinstance(cell, SynapticLTCCell):
+        head = agent.policy.pi_head.kernel.numpy()  # (motor neurons, outputs): v's first entries
+        w_out = np.zeros((cell.units, head.shape[1]), head.dtype)
+        w_out[: len(head)] = head
+        signed = lambda p: (cell.param(p + "w") * np.sign(cell.param(p + "erev"))).numpy()  # noqa: E731
+        groups = {} if cell.wiring is None else make_wiring(cell.units, len(cell.input_w.numpy()), **cell.wiring).groups
+        tau = (cell.param("cm") / cell.param("gleak")).numpy()
+        return {"w_in": signed("sensory_"), "w_rec": signed(""), "w_out": w_out, "tau": tau, "groups": groups}
     if cell is None or not hasattr(cell, "tau"):
         raise ValueError(
             f"the cell drawing needs a cell with time constants (ltc or ctrnn); policy {agent.cfg.policy!r} has none"
@@ -35,6 +52,7 @@ def cell_weights(agent: Agent) -> dict[str, np.ndarray]:
         "w_rec": cell.w_rec.numpy(),
         "w_out": agent.policy.pi_head.kernel.numpy(),
         "tau": cell.tau.numpy(),
+        "groups": {},
     }
 
 
@@ -72,6 +90,8 @@ def draw_cell(agent: Agent, path: str, min_weight: float | None = None) -> str:
     node = min(0.09, 2.5 / n)
     angles = np.pi / 2 - 2 * np.pi * np.arange(n) / n
     neurons = np.stack([2.0 + np.cos(angles), np.sin(angles)], 1)
+    for group, members in w["groups"].items():  # a wired cell: its groups in columns
+        neurons[list(members)] = _column(len(members), GROUP_COLUMNS[group])
     inputs, outputs = _column(n_in, 0.0), _column(n_out, 4.0)
     fig = Figure(figsize=(9, 6), layout="constrained")
     ax = fig.add_subplot()
