@@ -1,15 +1,18 @@
-"""Kill-and-resume trials at random moments and full-disk cases; prints how many kept the promises.
+"""Kill-and-resume trials at random moments, second writers and full-disk cases; prints how many kept
+the promises.
 
 A kill trial starts a short CartPole run (PPO with mlp, gru and ltc; REINFORCE with gru) in a
-subprocess, SIGKILLs it after a random delay (so it lands anywhere: before the folder exists,
-during the first XLA compile, mid-update, in a checkpoint write), then does what the README says
-to do next, with a second random kill during the resume in every other trial. It passes when the
+subprocess, stops it after a random delay with SIGKILL, SIGTERM or SIGHUP, drawn in turn (so it
+lands anywhere: before the folder exists, during the first XLA compile, mid-update, in a checkpoint
+write), then does what the README says to do next, with a second random stop during the resume in
+every other trial. A second-writer case starts a run and, once its folder exists, a ``--resume`` of
+that folder, which must be refused (exit 2) without touching the first run's curve. It passes when the
 run ends with exit 0 at its total, its checkpoint loads, every update is in progress.csv and in
 TensorBoard exactly once, and no temporary file is left. A disk-full case resumes a finished run
 on a tmpfs (root only) with a few bytes to a few kB free: it must fail with one line naming the
 file (or finish, when the space sufficed), with the earlier checkpoint intact and no partial file.
 
-    python experiments/fault_matrix.py [--trials 20] [--seed 0] [--root runs/fault_matrix]
+    python experiments/fault_matrix.py [--trials 21] [--writers 5] [--seed 0] [--root runs/fault_matrix]
 """
 
 import argparse
@@ -38,21 +41,32 @@ KINDS = {
 TOTAL = 1280
 
 
-def run(args: list[str], kill_after: float | None = None) -> int:
-    """``derl_rnn.run ARGS`` -> exit status (-9 when killed after ``kill_after`` seconds)."""
+STOPS = (signal.SIGKILL, signal.SIGTERM, signal.SIGHUP)
+# how a stopped run exits: killed by the signal, or (SIGTERM, SIGHUP caught) 128 + it after its checkpoint
+STOPPED = {-s for s in STOPS} | {128 + signal.SIGTERM, 128 + signal.SIGHUP}
+
+
+def run(args: list[str], kill_after: float | None = None, signum: int = signal.SIGKILL) -> int:
+    """``derl_rnn.run ARGS`` -> exit status (one of ``STOPPED`` when stopped by ``signum`` after
+    ``kill_after`` seconds)."""
     cmd = [sys.executable, "-m", "derl_rnn.run", *args]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         proc.wait(timeout=kill_after)
     except subprocess.TimeoutExpired:
-        proc.send_signal(signal.SIGKILL)
-        proc.wait()
+        proc.send_signal(signum)
+        try:
+            proc.wait(timeout=120)
+        except subprocess.TimeoutExpired:  # a stop that was not honoured: a broken promise, made visible
+            proc.kill()
+            proc.wait()
+            return 999
     return proc.returncode
 
 
-def go_on(folder: str, fresh: list[str], kill_after: float | None = None) -> int:
+def go_on(folder: str, fresh: list[str], kill_after: float | None = None, signum: int = signal.SIGKILL) -> int:
     """What the README says to type after a kill: --resume, or the same command if nothing was written."""
-    return run(["--resume", folder] if run_folder.is_started(folder) else fresh, kill_after)
+    return run(["--resume", folder] if run_folder.is_started(folder) else fresh, kill_after, signum)
 
 
 def promises_kept(folder: str) -> list[str]:
@@ -85,11 +99,35 @@ def kill_trial(root: str, i: int, kind: str, rng: np.random.Generator) -> tuple[
     fresh = [*TINY, *KINDS[kind], "--seed", str(i), "--total-steps", str(TOTAL), "--logdir", root]
     fresh += ["--run-name", f"kill-{i}"]
     delays = [rng.uniform(0.5, 15.0)] + ([rng.uniform(0.5, 12.0)] if i % 2 else [])
-    codes = [run(fresh, delays[0])] + [go_on(folder, fresh, delay) for delay in delays[1:]]
+    signum = STOPS[i % len(STOPS)]
+    codes = [run(fresh, delays[0], signum)] + [go_on(folder, fresh, delay, signum) for delay in delays[1:]]
     code = go_on(folder, fresh)  # a finished run resumes as a no-op
     broken = [f"exit {code}"] if code != 0 else promises_kept(folder)
-    landed = [f"{d:.1f} s" + ("" if c == -signal.SIGKILL else " (ended before it)") for d, c in zip(delays, codes)]
-    return f"{kind}, killed at {', '.join(landed)}", "kept" if not broken else "; ".join(broken)
+    broken += [f"stopped with exit {c}" for c in codes if c not in STOPPED | {0}]
+    landed = [f"{d:.1f} s" + ("" if c in STOPPED else " (ended before it)") for d, c in zip(delays, codes)]
+    name = signal.Signals(signum).name
+    return f"{kind}, {name} at {', '.join(landed)}", "kept" if not broken else "; ".join(broken)
+
+
+def second_writer_case(root: str, i: int) -> tuple[str, str]:
+    """A run, and once its folder exists a --resume of it: refused, and the run goes on untouched."""
+    folder = os.path.join(root, f"writer-{i}")
+    fresh = [*TINY, *KINDS["ppo gru"], "--seed", str(i), "--total-steps", str(TOTAL), "--logdir", root]
+    cmd = [sys.executable, "-m", "derl_rnn.run", *fresh, "--run-name", f"writer-{i}"]
+    first = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    while not run_folder.is_started(folder) and first.poll() is None:
+        time.sleep(0.05)
+    time.sleep(0.5 * i)  # later into the run each time
+    second = subprocess.run([sys.executable, "-m", "derl_rnn.run", "--resume", folder], capture_output=True, text=True)
+    first.wait()
+    ours = [line for line in second.stderr.splitlines() if line.startswith("python -m derl_rnn.run")]
+    broken = ([] if first.returncode == 0 else [f"the first run exited {first.returncode}"]) + promises_kept(folder)
+    outcome = "kept: refused, exit 2"
+    if second.returncode == 0:  # the first had finished: a resume of a finished run does nothing
+        outcome = "kept (it ended before the second started)"
+    elif not (second.returncode == 2 and len(ours) == 1 and "is in use: process" in ours[0]):
+        broken.append(f"the second writer: exit {second.returncode}, {ours}")
+    return f"second writer {0.5 * i:.1f} s in", outcome if not broken else "; ".join(broken)
 
 
 def disk_full_case(root: str, finished: str, leave: int) -> tuple[str, str]:
@@ -121,9 +159,10 @@ def disk_full_case(root: str, finished: str, leave: int) -> tuple[str, str]:
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--trials", type=int, default=20)
+    p.add_argument("--trials", type=int, default=21)  # 7 of each stop signal
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--root", default="runs/fault_matrix")
+    p.add_argument("--writers", type=int, default=5, help="second-writer cases")
     args = p.parse_args()
     shutil.rmtree(args.root, ignore_errors=True)
     os.makedirs(args.root)
@@ -132,14 +171,19 @@ def main() -> int:
     for i in range(args.trials):
         rows.append(kill_trial(args.root, i, kinds[i % len(kinds)], rng))
         print(f"[{i + 1}/{args.trials}, {time.time() - start:.0f} s] {rows[-1][0]}: {rows[-1][1]}", flush=True)
+    for i in range(args.writers):
+        rows.append(second_writer_case(args.root, i))
+        print(f"{rows[-1][0]}: {rows[-1][1]}", flush=True)
     finished = os.path.join(args.root, "kill-1")
     for leave in (0, 512, 4096, 12_000, 40_000):
         rows.append(disk_full_case(args.root, finished, leave))
         print(f"disk full, {rows[-1][0]}: {rows[-1][1]}", flush=True)
     kept = sum(r[1].startswith("kept") for r in rows[: args.trials])
     landed = sum("ended before" not in r[0] for r in rows[: args.trials])
-    print(f"\nkill and resume: {kept} of {args.trials} kept every promise ({landed} with every kill mid-run)")
-    return 0 if kept == args.trials else 1
+    writers = sum(r[1].startswith("kept") for r in rows[args.trials : args.trials + args.writers])
+    print(f"\nkill and resume: {kept} of {args.trials} kept every promise ({landed} with every stop mid-run)")
+    print(f"second writers: {writers} of {args.writers} kept every promise")
+    return 0 if kept == args.trials and writers == args.writers else 1
 
 
 if __name__ == "__main__":
