@@ -162,7 +162,9 @@ class TrainConfig:
     # what a resumed run may change: how long it trains, where its envs step (worker processes and
     # gymnasium's AsyncVectorEnv give the same steps as the envs in the trainer's process) and on how
     # many threads and which cores (the same numbers with any)
-    RESUME_MAY_CHANGE: ClassVar[tuple[str, ...]] = ("total_steps", "env_workers", "asynchronous", "threads", "cores")
+    RESUME_MAY_CHANGE: ClassVar[tuple[str, ...]] = (
+        *("total_steps", "env_workers", "asynchronous", "mujoco_batch", "threads", "cores"),
+    )
     POLICY_DEFAULTS: ClassVar[dict[str, dict[str, Any]]] = {"*": {"units": 64, "lr": 3e-4}}
 
     env: str = env_field("InvertedPendulum-v5")
@@ -175,6 +177,9 @@ class TrainConfig:
     num_envs: int = option(16, "envs in the vector env", low=1)
     asynchronous: bool = option(False, "step each env in a subprocess of its own (gymnasium's AsyncVectorEnv)")
     envpool: bool = option(False, "step the envs with EnvPool's C++ vector env (the envpool extra)")
+    mujoco_batch: bool = option(
+        False, "step InvertedPendulum-v5 as one batch of MuJoCo data, without gymnasium's Python (the same numbers)"
+    )
     env_workers: int = option(
         0,
         "step the envs in N worker processes, N groups stepping at once after one act call for all; "
@@ -258,6 +263,10 @@ class TrainConfig:
             raise ValueError(
                 f"--env-workers {self.env_workers} is more than --num-envs {self.num_envs}; each worker steps at "
                 f"least one env: use 0 to {self.num_envs}"
+            )
+        if self.mujoco_batch and (self.envpool or self.env_workers or self.asynchronous):
+            raise ValueError(
+                "--mujoco-batch true steps the envs in this process; leave out the other ways to step them"
             )
         if self.envpool and (self.env_workers or self.asynchronous):
             flag = f"--env-workers {self.env_workers}" if self.env_workers else "--asynchronous true"

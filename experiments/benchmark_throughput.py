@@ -48,8 +48,13 @@ def median_rate(fn, steps: int, repeats: int) -> float:
 
 
 def raw_rate(env: str, num_envs: int, repeats: int, stepper: str = "gymnasium") -> float:
-    """Random actions straight into gymnasium's SyncVectorEnv, SerialEnvs ("serial") or EnvPool's own pool."""
-    if stepper == "envpool":
+    """Random actions straight into gymnasium's SyncVectorEnv, SerialEnvs ("serial"), the MuJoCo batch
+    ("mujoco") or EnvPool's own pool."""
+    if stepper == "mujoco":
+        from derl_rnn.envs.mujoco_batch import MujocoBatchEnvs
+
+        envs = MujocoBatchEnvs(EnvSpec(env), num_envs)
+    elif stepper == "envpool":
         import envpool as ep
 
         envs = ep.make(env, env_type="gymnasium", num_envs=num_envs, seed=0)
@@ -60,7 +65,7 @@ def raw_rate(env: str, num_envs: int, repeats: int, stepper: str = "gymnasium") 
     single = envs.single_action_space if hasattr(envs, "single_action_space") else envs.action_space
     actions = [np.stack([single.sample() for _ in range(num_envs)]) for _ in range(64)]
     steps_per_env = 2048 // num_envs
-    step = (lambda a: envs.send(0, a)) if stepper == "serial" else envs.step
+    step = (lambda a: envs.send(0, a)) if stepper in ("serial", "mujoco") else envs.step
 
     def raw():
         for i in range(steps_per_env):
@@ -94,9 +99,10 @@ def mujoco_rate(env: str, num_envs: int, repeats: int) -> float:
 
 
 def measure(policy: str, num_envs: int, setup: str, env: str, repeats: int, extra: list[str]) -> dict[str, float]:
-    """``setup``: a number of env workers, or envpool."""
+    """``setup``: a number of env workers, envpool, or mujoco (the MuJoCo batch)."""
     steps_per_env = 2048 // num_envs  # same 2048-step rollout as the default PPO settings
-    where = ["--envpool", "true"] if setup == "envpool" else ["--env-workers", setup]
+    flag = {"envpool": ["--envpool", "true"], "mujoco": ["--mujoco-batch", "true"]}
+    where = flag.get(setup, ["--env-workers", setup])
     flags = ["--policy", policy, "--num-envs", str(num_envs), *where, "--env", env, *extra]
     cfg = dataclasses.replace(parse_config(flags)[0], steps_per_env=steps_per_env)
     with tempfile.TemporaryDirectory() as run_dir:
@@ -133,7 +139,9 @@ def main() -> None:
     p.add_argument("--policies", default="mlp,gru")
     p.add_argument("--envs", default="1,8,16", help="vector env sizes")
     p.add_argument(
-        "--workers", default="0", help="--env-workers values (0: the envs in this process), or envpool (--envpool true)"
+        "--workers",
+        default="0",
+        help="--env-workers values (0: the envs in this process), envpool (--envpool true) or mujoco (--mujoco-batch)",
     )
     p.add_argument("--env", default="InvertedPendulum-v5")
     p.add_argument("--repeats", type=int, default=5)
@@ -146,11 +154,12 @@ def main() -> None:
     )
     for policy in a.policies.split(","):
         for n in map(int, a.envs.split(",")):
-            for workers in (w for w in a.workers.split(",") if w == "envpool" or int(w) <= n):
+            for workers in (w for w in a.workers.split(",") if w in ("envpool", "mujoco") or int(w) <= n):
                 envpool = workers == "envpool"
                 mj = mujoco_rate(a.env, n, a.repeats)
                 raw = raw_rate(a.env, n, a.repeats, "envpool" if envpool else "gymnasium")  # each against its own
-                serial = float("nan") if envpool else raw_rate(a.env, n, a.repeats, "serial")
+                own = "mujoco" if workers == "mujoco" else "serial"  # the runner's own stepper of this row
+                serial = float("nan") if envpool else raw_rate(a.env, n, a.repeats, own)
                 r = measure(policy, n, workers, a.env, a.repeats, a.extra.split())
                 print(
                     f"{policy:8}{n:>5}{workers:>8}{mj:>10,.0f}{raw:>10,.0f}{serial:>10,.0f}{r['rollout']:>11,.0f}"

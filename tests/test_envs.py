@@ -1,5 +1,5 @@
 """The envs' own parts against gymnasium's, bit for bit: SerialEnvs against SyncVectorEnv,
-RunningMoments against RunningMeanStd."""
+MujocoBatchEnvs against SerialEnvs, RunningMoments against RunningMeanStd."""
 
 import numpy as np
 import pytest
@@ -41,6 +41,44 @@ def test_serial_envs_step_as_gymnasiums_sync_vector_env(spec):
     assert ended >= 10  # episodes ended, and the envs reset, on the way
     ours.close()
     theirs.close()
+
+
+@pytest.mark.parametrize(
+    "spec, steps",
+    [
+        (EnvSpec("InvertedPendulum-v5"), 3000),  # random actions: episodes of a few steps, terminated
+        (EnvSpec("InvertedPendulum-v5", {"max_episode_steps": 7}, mask_obs=(2,), reward="cartpole-report"), 600),
+    ],
+)
+def test_the_mujoco_batch_steps_as_gymnasiums_envs(spec, steps):
+    """The same seeds and actions: the same observations, rewards, ends and episode statistics."""
+    from derl_rnn.envs.mujoco_batch import MujocoBatchEnvs
+
+    n = 4
+    ours, theirs = MujocoBatchEnvs(spec, n), SerialEnvs(n, spec)
+    np.testing.assert_array_equal(ours.reset(seed=3), theirs.reset(seed=3))
+    rng = np.random.default_rng(0)
+    ended = {"terminated": 0, "truncated": 0}
+    for t in range(steps):
+        actions = rng.uniform(-3, 3, (n, 1)).astype(np.float32) * (t % 3 != 0)  # some steps: no push
+        if t == steps // 2:
+            np.testing.assert_array_equal(ours.reset(), theirs.reset())
+        ours.send(0, actions)
+        theirs.send(0, actions)
+        got, want = ours.receive(0), theirs.receive(0)
+        for field, a, b in zip(VecStep._fields, got, want):
+            assert a.dtype == b.dtype, field
+            np.testing.assert_array_equal(a, b, err_msg=f"{field} at step {t}")
+        for kind in ended:
+            ended[kind] += int(getattr(got, kind).sum())
+    assert ended["terminated"] >= 50 and (ended["truncated"] >= 50 or "max_episode_steps" not in spec.kwargs)
+
+
+def test_the_mujoco_batch_refuses_what_it_does_not_know():
+    from derl_rnn.envs.mujoco_batch import MujocoBatchEnvs
+
+    with pytest.raises(ValueError, match="--mujoco-batch true steps InvertedPendulum-v5; not 'CartPole-v1'"):
+        MujocoBatchEnvs(EnvSpec("CartPole-v1"), 2)
 
 
 @pytest.mark.parametrize("shape, dtype", [((4,), np.float64), ((), np.float64), ((3,), np.float32)])

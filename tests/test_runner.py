@@ -77,13 +77,20 @@ def test_masked_observation_entries_are_zero_and_async_envs_agree():
         np.testing.assert_array_equal(getattr(rollouts[0], k), getattr(rollouts[1], k))
 
 
-@pytest.mark.parametrize("env", ["InvertedPendulum-v5", "tests.toy_envs:CountdownTrunc-v0"])
-def test_env_workers_collect_the_same_rollout_bit_for_bit(env):
-    """Groups of 2 and 1 envs in worker processes: the same observations, actions, episode ends,
-    truncation values and episode statistics as the envs in this process."""
+@pytest.mark.parametrize(
+    "env, where",
+    [
+        ("InvertedPendulum-v5", ["--env-workers", "2"]),
+        ("tests.toy_envs:CountdownTrunc-v0", ["--env-workers", "2"]),
+        ("InvertedPendulum-v5", ["--mujoco-batch", "true"]),
+    ],
+)
+def test_env_workers_and_the_mujoco_batch_collect_the_same_rollout_bit_for_bit(env, where):
+    """Groups of 2 and 1 envs in worker processes, or the MuJoCo batch: the same observations,
+    actions, episode ends, truncation values and episode statistics as the envs in this process."""
     rollouts = []
-    for workers in ("0", "2"):
-        t = trainer("--env", env, "--policy", "gru", "--units", "8", "--num-envs", "3", "--env-workers", workers)
+    for flags in (["--env-workers", "0"], where):
+        t = trainer("--env", env, "--policy", "gru", "--units", "8", "--num-envs", "3", *flags)
         t.runner.reset(seed=0)
         rollouts.append([t.runner.collect(25), t.runner.collect(25)])
         t.envs.close()

@@ -4,7 +4,8 @@ A vector step of N envs is the policy's act call and then the envs' step, and th
 on each other: the act needs the envs' observations, the envs need its actions. The envs are
 one group in this process (``SerialEnvs``, or gymnasium's ``AsyncVectorEnv`` with
 ``--asynchronous``), stepped as soon as its actions are sent; or ``--env-workers`` groups,
-each in a worker process (``envs.workers``); or EnvPool's C++ envs (``envs.envpool``). Either
+each in a worker process (``envs.workers``); or EnvPool's C++ envs (``envs.envpool``); or one
+batch of MuJoCo data (``envs.mujoco_batch``). Either
 way a step comes back as a ``VecStep``, with the episode statistics and final observations
 as plain arrays.
 """
@@ -64,6 +65,10 @@ class LocalEnvs:
 
 def make_env_groups(spec: EnvSpec, num_envs: int) -> EnvGroups:
     """``num_envs`` copies of ``make_env(spec)``, stepped where ``spec`` says."""
+    if spec.mujoco_batch:
+        from derl_rnn.envs.mujoco_batch import MujocoBatchEnvs
+
+        return MujocoBatchEnvs(spec, num_envs)
     if spec.envpool:
         from derl_rnn.envs.envpool import EnvPoolEnvs
 

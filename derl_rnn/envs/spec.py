@@ -18,7 +18,7 @@ class EnvSpec:
     """One env as a run trains on it: the gymnasium id and its keyword arguments, the observation
     entries hidden (``mask_obs``) or parts left out (``drop_obs``), the training reward; and
     where the runner's copies step: in this process, in ``workers`` processes, in gymnasium's
-    ``AsyncVectorEnv`` (``asynchronous``) or in EnvPool."""
+    ``AsyncVectorEnv`` (``asynchronous``), in EnvPool, or as one batch of MuJoCo data."""
 
     id: str
     kwargs: dict[str, Any] = dataclasses.field(default_factory=dict)
@@ -30,6 +30,7 @@ class EnvSpec:
     workers: int = 0
     asynchronous: bool = False
     envpool: bool = False
+    mujoco_batch: bool = False
 
     @classmethod
     def of(cls, cfg: TrainConfig) -> EnvSpec:
@@ -44,6 +45,7 @@ class EnvSpec:
             cfg.env_workers,
             cfg.asynchronous,
             cfg.envpool,
+            cfg.mujoco_batch,
         )
 
 
