@@ -178,7 +178,7 @@ class TrainConfig:
     asynchronous: bool = option(False, "step each env in a subprocess of its own (gymnasium's AsyncVectorEnv)")
     envpool: bool = option(False, "step the envs with EnvPool's C++ vector env (the envpool extra)")
     mujoco_batch: bool = option(
-        False, "step InvertedPendulum-v5 as one batch of MuJoCo data, without gymnasium's Python (the same numbers)"
+        False, "step the MuJoCo cart-poles as one batch of MuJoCo data, without gymnasium's Python (the same numbers)"
     )
     env_workers: int = option(
         0,

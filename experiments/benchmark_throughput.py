@@ -16,6 +16,7 @@ its own.
     python experiments/benchmark_throughput.py --policies ltc --envs 16
     python experiments/benchmark_throughput.py --envs 8,16 --workers 0,1,2
     python experiments/benchmark_throughput.py --policies gru,ltc --envs 16 --extra "--seq-len 8"
+    python experiments/benchmark_throughput.py --steppers-only --envs 1,16,64 --env InvertedDoublePendulum-v5
 """
 
 from __future__ import annotations
@@ -45,6 +46,9 @@ def median_rate(fn, steps: int, repeats: int) -> float:
         fn()
         times.append(time.perf_counter() - t)
     return steps / statistics.median(times)
+
+
+STEPPERS = ("gymnasium", "serial", "mujoco")  # SyncVectorEnv, SerialEnvs, MujocoBatchEnvs
 
 
 def raw_rate(env: str, num_envs: int, repeats: int, stepper: str = "gymnasium") -> float:
@@ -146,7 +150,17 @@ def main() -> None:
     p.add_argument("--env", default="InvertedPendulum-v5")
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--extra", default="", help="more derl_rnn.run flags, e.g. '--solver euler'")
+    p.add_argument("--steppers-only", action="store_true", help="only the envs' rates, each stepper against MuJoCo")
     a = p.parse_args()
+    if a.steppers_only:
+        print(
+            f"{'env':28}{'envs':>5}{'mujoco/s':>10}{'gymnasium/s':>13}{'serial/s':>10}{'batch/s':>10}{'batch/mj':>10}"
+        )
+        for n in map(int, a.envs.split(",")):
+            mj = mujoco_rate(a.env, n, a.repeats)
+            gym_rate, serial, batch = (raw_rate(a.env, n, a.repeats, s) for s in STEPPERS)
+            print(f"{a.env:28}{n:>5}{mj:>10,.0f}{gym_rate:>13,.0f}{serial:>10,.0f}{batch:>10,.0f}{batch / mj:>10.2f}")
+        return
     print(
         f"{'policy':8}{'envs':>5}{'workers':>8}{'mujoco/s':>10}{'raw/s':>10}{'serial/s':>10}{'rollout/s':>11}"
         f"{'train/s':>10}{'raw/mj':>8}{'rollout/mj':>11}{'train/mj':>10}{'rollout/raw':>13}{'train/raw':>11}"

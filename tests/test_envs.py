@@ -48,6 +48,8 @@ def test_serial_envs_step_as_gymnasiums_sync_vector_env(spec):
     [
         (EnvSpec("InvertedPendulum-v5"), 3000),  # random actions: episodes of a few steps, terminated
         (EnvSpec("InvertedPendulum-v5", {"max_episode_steps": 7}, mask_obs=(2,), reward="cartpole-report"), 600),
+        (EnvSpec("InvertedDoublePendulum-v5"), 3000),
+        (EnvSpec("InvertedDoublePendulum-v5", {"max_episode_steps": 9}), 600),
     ],
 )
 def test_the_mujoco_batch_steps_as_gymnasiums_envs(spec, steps):
@@ -60,7 +62,7 @@ def test_the_mujoco_batch_steps_as_gymnasiums_envs(spec, steps):
     rng = np.random.default_rng(0)
     ended = {"terminated": 0, "truncated": 0}
     for t in range(steps):
-        actions = rng.uniform(-3, 3, (n, 1)).astype(np.float32) * (t % 3 != 0)  # some steps: no push
+        actions = rng.uniform(-1, 1, (n, 1)).astype(np.float32) * (t % 3 != 0)  # some steps: no push
         if t == steps // 2:
             np.testing.assert_array_equal(ours.reset(), theirs.reset())
         ours.send(0, actions)
@@ -77,7 +79,7 @@ def test_the_mujoco_batch_steps_as_gymnasiums_envs(spec, steps):
 def test_the_mujoco_batch_refuses_what_it_does_not_know():
     from derl_rnn.envs.mujoco_batch import MujocoBatchEnvs
 
-    with pytest.raises(ValueError, match="--mujoco-batch true steps InvertedPendulum-v5; not 'CartPole-v1'"):
+    with pytest.raises(ValueError, match="--mujoco-batch true steps InvertedPendulum-v5, .*; not 'CartPole-v1'"):
         MujocoBatchEnvs(EnvSpec("CartPole-v1"), 2)
 
 

@@ -1,4 +1,4 @@
-"""MuJoCo envs stepped as one batch, without gymnasium's Python around them: ``--mujoco-batch true``.
+"""The MuJoCo cart-poles stepped as one batch, without gymnasium's Python: ``--mujoco-batch true``.
 
 Gymnasium steps each env through five wrappers and its own ``step`` in Python, which costs as
 much as the simulation itself for the small models of the report. Here each env is an ``MjData``
@@ -8,10 +8,15 @@ the same numbers bit for bit (``tests/test_envs.py``): the same reset noise from
 ``np_random`` (seeded as gymnasium seeds it), the same float64 observation, the same episode
 statistics, and ended envs reset at once, as ``SerialEnvs`` does.
 
-The envs it knows (``TASKS``) are those whose ``step`` it restates; any other id is refused.
+The envs it knows (``TASKS``) are those whose ``step`` it restates (``Task``); any other id is
+refused.
 """
 
 from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -23,12 +28,52 @@ from derl_rnn.envs.spec import EnvSpec
 from derl_rnn.envs.wrappers import report_reward
 
 
-def _pendulum_done(obs: np.ndarray) -> np.ndarray:
-    """InvertedPendulum-v5: the pole past 0.2 rad, or the state not finite."""
-    return ~np.isfinite(obs).all(axis=1) | (np.abs(obs[:, 1]) > 0.2)
+@dataclasses.dataclass(frozen=True)
+class Task:
+    """What one gymnasium MuJoCo env computes around ``mj_step``, restated for one ``MjData``."""
+
+    observe: Callable[[mujoco.MjData], np.ndarray]
+    outcome: Callable[[mujoco.MjData, np.ndarray], tuple[float, bool]]  # -> (reward, terminated)
+    normal_qvel_noise: bool  # the reset's qvel noise: standard normal x scale, else uniform
 
 
-TASKS = {"InvertedPendulum-v5": _pendulum_done}
+def _pendulum(env: Any) -> Task:
+    """InvertedPendulum-v5: reward 1 while the pole is within 0.2 rad and the state finite."""
+
+    def outcome(d: mujoco.MjData, obs: np.ndarray) -> tuple[float, bool]:
+        terminated = bool(not np.isfinite(obs).all() or (np.abs(obs[1]) > 0.2))
+        return float(int(not terminated)), terminated
+
+    return Task(lambda d: np.concatenate([d.qpos, d.qvel]), outcome, False)
+
+
+def _double_pendulum(env: Any) -> Task:
+    """InvertedDoublePendulum-v5: an alive bonus less the tip's distance and the links' speeds."""
+    healthy = env._healthy_reward
+
+    def observe(d: mujoco.MjData) -> np.ndarray:
+        return np.concatenate(
+            [
+                d.qpos[:1],
+                np.sin(d.qpos[1:]),
+                np.cos(d.qpos[1:]),
+                np.clip(d.qvel, -10, 10),
+                np.clip(d.qfrc_constraint, -10, 10)[:1],
+            ]
+        )
+
+    def outcome(d: mujoco.MjData, obs: np.ndarray) -> tuple[float, bool]:
+        x, _, y = d.site_xpos[0]
+        terminated = bool(y <= 1)
+        v1, v2 = d.qvel[1:3]
+        dist_penalty = 0.01 * x**2 + (y - 2) ** 2
+        vel_penalty = 1e-3 * v1**2 + 5e-3 * v2**2
+        return float(healthy * int(not terminated) - dist_penalty - vel_penalty), terminated
+
+    return Task(observe, outcome, True)
+
+
+TASKS = {"InvertedPendulum-v5": _pendulum, "InvertedDoublePendulum-v5": _double_pendulum}
 
 
 class MujocoBatchEnvs:
@@ -43,12 +88,13 @@ class MujocoBatchEnvs:
         self.model, self.frame_skip, self.noise = env.model, env.frame_skip, env._reset_noise_scale
         self.init_qpos, self.init_qvel = env.init_qpos, env.init_qvel
         self.max_steps = probe.spec.max_episode_steps
-        self.terminated_at = TASKS[spec.id]
+        self.task = TASKS[spec.id](env)
+        self.obs_size = probe.observation_space.shape[0]
         probe.close()
         self.num_envs, self.groups = num_envs, [(0, num_envs)]
         self.datas = [mujoco.MjData(self.model) for _ in range(num_envs)]
         self.rngs: list[np.random.Generator | None] = [None] * num_envs
-        self.keep = observation_mask(self.model.nq + self.model.nv, spec.mask_obs)
+        self.keep = observation_mask(self.obs_size, spec.mask_obs)
         self.q = spec.control_penalty if spec.reward == "cartpole-report" else None
         self.elapsed, self.ret = np.zeros(num_envs, np.int64), np.zeros(num_envs)
 
@@ -59,10 +105,13 @@ class MujocoBatchEnvs:
         d, rng = self.datas[i], self.rngs[i]
         mujoco.mj_resetData(self.model, d)
         d.qpos[:] = self.init_qpos + rng.uniform(size=self.model.nq, low=-self.noise, high=self.noise)
-        d.qvel[:] = self.init_qvel + rng.uniform(size=self.model.nv, low=-self.noise, high=self.noise)
+        if self.task.normal_qvel_noise:
+            d.qvel[:] = self.init_qvel + rng.standard_normal(self.model.nv) * self.noise
+        else:
+            d.qvel[:] = self.init_qvel + rng.uniform(size=self.model.nv, low=-self.noise, high=self.noise)
         mujoco.mj_forward(self.model, d)
         self.elapsed[i], self.ret[i] = 0, 0.0
-        return np.concatenate([d.qpos, d.qvel])
+        return self.task.observe(d)
 
     def reset(self, seed: int | None = None) -> np.ndarray:
         """Env i gets seed + i (None: each its own next episode)."""
@@ -70,14 +119,13 @@ class MujocoBatchEnvs:
         return obs * self.keep
 
     def send(self, group: int, actions: np.ndarray) -> None:
-        n, model, skip = self.num_envs, self.model, self.frame_skip
-        obs = np.empty((n, model.nq + model.nv))
+        n, model, skip, task = self.num_envs, self.model, self.frame_skip, self.task
+        obs, env_reward, terminated = np.empty((n, self.obs_size)), np.empty(n), np.empty(n, bool)
         for i, d in enumerate(self.datas):
             d.ctrl[:] = actions[i]
             mujoco.mj_step(model, d, nstep=skip)
-            obs[i, : model.nq], obs[i, model.nq :] = d.qpos, d.qvel
-        terminated = self.terminated_at(obs)
-        env_reward = (~terminated).astype(np.float64)
+            obs[i] = task.observe(d)
+            env_reward[i], terminated[i] = task.outcome(d, obs[i])
         self.elapsed += 1
         self.ret += env_reward
         truncated = self.elapsed >= self.max_steps
