@@ -149,6 +149,7 @@ def orphans(study: Any, base: TrainConfig, root: str, size: int) -> dict[str, tu
         run_dir = os.path.join(root, name)
         if not os.path.isdir(run_dir) or run_folder.holder(run_dir) is not None:
             continue
+        # Optuna's own way to a live Trial of a stored one (no public constructor takes a number)
         found[name] = (optuna.trial.Trial(study, frozen._trial_id), trial_config(base, frozen.params))
         print(f"trial {frozen.number}: left running by a driver that stopped; resumed", flush=True)
         if len(found) == size:
@@ -173,6 +174,9 @@ def run_batch(study: Any, args: argparse.Namespace, base: TrainConfig, space: di
         asked[f"trial-{trial.number:04d}"] = (trial, config)
     specs = [RunSpec(name, config) for name, (_, config) in asked.items()]
     watch = Watch(root, args.metric, {name: (trial, config.total_steps) for name, (trial, config) in asked.items()})
+    stored = study.get_trials(deepcopy=False)
+    for name, (trial, _) in asked.items():  # a resumed trial has reported its first tenths already
+        watch.reported[name] = len(stored[trial.number].intermediate_values)
     statuses: dict[str, int] = {}
     trainer = threading.Thread(target=lambda: statuses.update(launch(specs, root, **launch_options(args))), daemon=True)
     trainer.start()
