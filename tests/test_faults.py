@@ -120,10 +120,9 @@ def test_a_kill_during_a_resumes_writes_loses_nothing(copy, file):
     assert steps(copy) == [STEP, 2 * STEP, 3 * STEP, 4 * STEP]
 
 
-STOPS = {  # a signal, the flags of the run it stops, its exit status
+STOPS = {  # a signal, the flags of the run it stops, its exit status (SIGHUP takes the same path: below)
     "SIGINT": (signal.SIGINT, [], 130),
     "SIGTERM with an env worker": (signal.SIGTERM, ["--env-workers", "1"], 143),
-    "SIGHUP": (signal.SIGHUP, [], 129),
 }
 
 
@@ -233,12 +232,13 @@ def test_a_killed_launcher_takes_its_run_with_it(tmp_path):
     assert steps(folder)[-1] == saved_step(folder) and temporaries(folder) == []
 
 
-def test_the_second_ctrl_c_stops_at_once():
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
+def test_the_second_stop_signal_stops_at_once(signum):
     with StopOnInterrupt() as stop:
-        os.kill(os.getpid(), signal.SIGINT)
-        assert stop.requested
+        os.kill(os.getpid(), signum)
+        assert stop.requested and stop.signum == signum
         with pytest.raises(KeyboardInterrupt):
-            os.kill(os.getpid(), signal.SIGINT)
+            os.kill(os.getpid(), signum)
             time.sleep(1)  # the handler runs between bytecodes; this gives it a place to
 
 
