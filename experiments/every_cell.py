@@ -39,16 +39,12 @@ def steps_per_s(run_dir: str) -> float:
 def summary_row(
     args: argparse.Namespace, task: str, kind: str, dirs: list[str], failures: list[int], budget: int
 ) -> tuple:
-    reached, finals = experiment.seed_results(dirs)
-    fmt = lambda values: " / ".join(values)  # noqa: E731
+    cells, reached, finals = experiment.seed_cells(dirs)
     return (
         task,
         kind,
-        f"{sum(r is not None for r in reached)}/{len(dirs)}",
-        fmt("-" if r is None else str(int(r)) for r in reached),
-        fmt(f"{read_curve(d)[1].max():.0f}" for d in dirs),
-        fmt(f"{f:.0f}" for f in finals),
-        fmt(str(f) for f in failures),
+        *cells,
+        " / ".join(str(f) for f in failures),
         f"{np.median([steps_per_s(d) for d in dirs]):.0f}",
         *experiment.iqm_cells(args, reached, finals, budget),
     )

@@ -21,7 +21,8 @@ and policy, the seeds that reached a mean length of 950, the env steps when each
 and the final mean length per seed, the median steps/s, and the IQMs across seeds with their 95%
 bootstrap intervals (with the ``stats`` extra).
 
-    python experiments/wired_ncp.py [--quick | --tiny] [--workers N] [--seeds N] [--policies autoncp,gru] [--tasks masked]
+    python experiments/wired_ncp.py [--quick | --tiny] [--workers N] [--seeds N]
+        [--policies autoncp,full,gru] [--tasks cartpole,masked]
 """
 
 import argparse
@@ -82,15 +83,11 @@ def tiny_ode(args: argparse.Namespace, policy: dict, spec: RunSpec) -> RunSpec:
 
 
 def summary_row(args: argparse.Namespace, task: str, label: str, dirs: list[str], budget: int) -> tuple:
-    reached, finals = experiment.seed_results(dirs)
-    fmt = lambda values: " / ".join(values)
+    cells, reached, finals = experiment.seed_cells(dirs)
     return (
         task,
         label,
-        f"{sum(r is not None for r in reached)}/{len(dirs)}",
-        fmt("-" if r is None else str(int(r)) for r in reached),
-        fmt(f"{read_curve(d)[1].max():.0f}" for d in dirs),
-        fmt(f"{f:.0f}" for f in finals),
+        *cells,
         f"{np.median([read_curve(d, 'steps_per_s')[1][-1] for d in dirs]):.0f}",
         *experiment.iqm_cells(args, reached, finals, budget),
     )
@@ -136,7 +133,7 @@ def main(argv: list[str] | None = None) -> int:
                         **policy,
                         **fields,
                         units=NEURONS,
-                            lr=LR,
+                        lr=LR,
                         total_steps=budgets[task],
                         seed=s,
                     ),

@@ -33,7 +33,12 @@ TINY = {
     ),
 }
 TINY["acrobot_gru_reinforce"] = (["episode_length.png"], {"final.csv": ["gru-baseline-s0"]})
-EXTRA = {"every_cell": ["--kinds", "mlp,ltc"], "acrobot_gru_reinforce": ["--settings", "baseline"]}
+TINY["wired_ncp"] = (["cartpole.png", "masked.png"], {"wired_ncp.csv": ["cartpole", "masked"]})
+EXTRA = {
+    "every_cell": ["--kinds", "mlp,ltc"],
+    "acrobot_gru_reinforce": ["--settings", "baseline"],
+    "wired_ncp": ["--policies", "autoncp"],  # the wired cell; the others are the scripts' usual kinds
+}
 
 
 @pytest.mark.slow

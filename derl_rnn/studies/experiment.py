@@ -137,6 +137,20 @@ def seed_results(run_dirs: Sequence[str]) -> tuple[list[float | None], list[floa
     return [first_reach(x, y, CONVERGED_LENGTH) for x, y in curves], [float(y[-1]) for _, y in curves]
 
 
+def seed_cells(run_dirs: Sequence[str]) -> tuple[tuple[str, str, str, str], list[float | None], list[float]]:
+    """A table's per-seed cells (seeds that reached 950, the steps each first did, the best and the
+    final mean length of each), and ``seed_results`` for the IQMs."""
+    reached, finals = seed_results(run_dirs)
+    join = " / ".join
+    cells = (
+        f"{sum(r is not None for r in reached)}/{len(run_dirs)}",
+        join("-" if r is None else str(int(r)) for r in reached),
+        join(f"{read_curve(d)[1].max():.0f}" for d in run_dirs),
+        join(f"{f:.0f}" for f in finals),
+    )
+    return cells, reached, finals
+
+
 def iqm_cells(
     args: argparse.Namespace, reached: Sequence[float | None], finals: Sequence[float], budget: int
 ) -> tuple[str | None, str | None]:
