@@ -84,10 +84,17 @@ def data(seed=1, dtype=np.float64, state_scale=1.0):
     return seq.astype(dtype), x0.astype(dtype)
 
 
+def dopri_slow(cases: list) -> list:
+    """The adaptive solver's cases (tuples, or one solver's name) take seconds each: the quick loop
+    leaves them to the full suite."""
+    params = [c if isinstance(c, tuple) else (c,) for c in cases]
+    return [pytest.param(*p, marks=pytest.mark.slow) if "dopri" in p else c for p, c in zip(params, cases)]
+
+
 # ---- forward -----------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("kind,solver", [(k, s) for k in ODE_KINDS for s in solvers_of(k)])
+@pytest.mark.parametrize("kind,solver", dopri_slow([(k, s) for k in ODE_KINDS for s in solvers_of(k)]))
 def test_forward_matches_numpy(kind, solver):
     """A 3-step sequence through keras.layers.RNN equals the numpy scheme step by step."""
     options = dict(rtol=1e-8, atol=1e-8) if solver == "dopri" else {}
@@ -125,11 +132,10 @@ def with_options(cell, **changes):
     return cell
 
 
-GRAD_CASES = [(k, "rk4", g) for k in ODE_KINDS for g in ("bptt", "adjoint")] + [
-    ("ltc", "euler", "bptt"),
-    ("ltc", "semi_implicit", "bptt"),
-    ("ltc", "dopri", "bptt"),
-]
+GRAD_CASES = dopri_slow(
+    [(k, "rk4", g) for k in ODE_KINDS for g in ("bptt", "adjoint")]
+    + [("ltc", "euler", "bptt"), ("ltc", "semi_implicit", "bptt"), ("ltc", "dopri", "bptt")]
+)
 
 
 @pytest.mark.parametrize("kind,solver,grad", GRAD_CASES)
@@ -157,7 +163,7 @@ def relative_error(a, b):
 
 
 @pytest.mark.parametrize("kind", ODE_KINDS)
-@pytest.mark.parametrize("solver", ["rk4", "dopri", "euler"])
+@pytest.mark.parametrize("solver", dopri_slow(["rk4", "dopri", "euler"]))
 def test_adjoint_matches_bptt(kind, solver):
     """Relative error of all gradients, adjoint vs bptt, from a zero state (an episode start).
 
@@ -179,15 +185,17 @@ def test_adjoint_matches_bptt(kind, solver):
 
 # ---- graphs, saving, validation ------------------------------------------------------------
 
-GRAPH_CASES = [
-    ("ltc", "rk4", "adjoint", False),
-    ("node", "rk4", "adjoint", False),
-    ("ltc", "dopri", "bptt", False),
-    ("ltc", "rk4", "bptt", True),
-    ("ltc", "rk4", "adjoint", True),
-    ("ltc", "semi_implicit", "bptt", True),
-    ("ltc", "dopri", "adjoint", True),
-]
+GRAPH_CASES = dopri_slow(
+    [
+        ("ltc", "rk4", "adjoint", False),
+        ("node", "rk4", "adjoint", False),
+        ("ltc", "dopri", "bptt", False),
+        ("ltc", "rk4", "bptt", True),
+        ("ltc", "rk4", "adjoint", True),
+        ("ltc", "semi_implicit", "bptt", True),
+        ("ltc", "dopri", "adjoint", True),
+    ]
+)
 
 
 @pytest.mark.parametrize("kind,solver,grad,jit", GRAPH_CASES)

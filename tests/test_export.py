@@ -96,12 +96,27 @@ def perturb(t):
     policy.pi_head.bias.assign(-out.mean(0) * 2 / out.std())
 
 
+QUICK = ("gru", "lstm-masked", "gru-discrete")  # the quick loop's: a state, a mask, a discrete action
+
+
+def case_params() -> list:
+    return [name if name in QUICK else pytest.param(name, marks=pytest.mark.slow) for name in CASES]
+
+
 @pytest.fixture(scope="module")
-def exported(tmp_path_factory):
-    """case -> (run folder, export folder, the exported policy's recorded roll)."""
+def exported(tmp_path_factory, request):
+    """case -> (run folder, export folder, the exported policy's recorded roll), for the cases this
+    session runs (the quick loop's three, or every one)."""
+    selected = {
+        item.callspec.params["case"]
+        for item in request.session.items
+        if item.module is request.module and "case" in getattr(getattr(item, "callspec", None), "params", {})
+    } or {QUICK[0]}  # the bad-input test alone needs one run folder
     onnx = ["--onnx"] if importlib.util.find_spec("tf2onnx") else []
     cases, jobs = {}, []
     for name, flags in CASES.items():
+        if name not in selected:
+            continue
         root = tmp_path_factory.mktemp(name)
         run_dir, out_dir = saved_run(root / "run", *flags, "--units", "8", edit=perturb), str(root / "export")
         assert main([run_dir, out_dir, *onnx]) == 0
@@ -113,7 +128,7 @@ def exported(tmp_path_factory):
     return {name: (run_dir, out_dir, dict(np.load(roll))) for name, (run_dir, out_dir, roll) in cases.items()}
 
 
-@pytest.mark.parametrize("case", CASES)
+@pytest.mark.parametrize("case", case_params())
 def test_exported_policy_acts_as_the_agent(exported, case):
     run_dir, _, roll = exported[case]
     agent = Agent.load(run_dir)
@@ -132,7 +147,7 @@ def test_exported_policy_acts_as_the_agent(exported, case):
     assert roll["done"].any()  # the state is reset between episodes
 
 
-@pytest.mark.parametrize("case", CASES)
+@pytest.mark.parametrize("case", case_params())
 def test_exported_policy_answers_a_batch_as_the_agent_probes_it(exported, case):
     import tensorflow as tf
 
@@ -152,7 +167,7 @@ def test_exported_policy_answers_a_batch_as_the_agent_probes_it(exported, case):
         assert 0 < np.mean(np.abs(action) == agent.action_space.high) < 0.5
 
 
-@pytest.mark.parametrize("case", CASES)
+@pytest.mark.parametrize("case", case_params())
 def test_onnx_runtime_acts_as_the_saved_model(exported, case):
     pytest.importorskip("tf2onnx")
     ort = pytest.importorskip("onnxruntime")
@@ -169,7 +184,7 @@ def test_onnx_runtime_acts_as_the_saved_model(exported, case):
 
 
 def test_bad_input_is_one_line_exit_2_and_writes_nothing(exported, tmp_path, capsys):
-    run_dir = exported["mlp"][0]
+    run_dir = next(iter(exported.values()))[0]  # any run folder
     dopri = tmp_path / "dopri"
     dopri.mkdir()
     write_config(config("--policy", "ltc", "--solver", "dopri"), str(dopri))
