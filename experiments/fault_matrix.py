@@ -69,15 +69,15 @@ def go_on(folder: str, fresh: list[str], kill_after: float | None = None, signum
     return run(["--resume", folder] if run_folder.is_started(folder) else fresh, kill_after, signum)
 
 
-def promises_kept(folder: str) -> list[str]:
+def promises_kept(folder: str, total: int = TOTAL) -> list[str]:
     """-> the promises the finished folder breaks (empty: all kept)."""
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
     broken = []
-    if not run_folder.is_run(folder) or run_folder.saved_step(folder) != TOTAL:
+    if not run_folder.is_run(folder) or run_folder.saved_step(folder) != total:
         broken.append("not at its total")
     steps = [int(r["step"]) for r in read_rows(os.path.join(folder, "progress.csv"))]
-    if not steps or steps[-1] != TOTAL or steps != sorted(set(steps)):
+    if not steps or steps[-1] != total or steps != sorted(set(steps)):
         broken.append("curve not continuous")
     tb = [
         e.step
@@ -111,23 +111,25 @@ def kill_trial(root: str, i: int, kind: str, rng: np.random.Generator) -> tuple[
 
 def second_writer_case(root: str, i: int) -> tuple[str, str]:
     """A run, and once its folder exists a --resume of it: refused, and the run goes on untouched."""
-    folder = os.path.join(root, f"writer-{i}")
-    fresh = [*TINY, *KINDS["ppo gru"], "--seed", str(i), "--total-steps", str(TOTAL), "--logdir", root]
+    folder, total = os.path.join(root, f"writer-{i}"), 20 * TOTAL  # long enough to be met while it trains
+    fresh = [*TINY, *KINDS["ppo gru"], "--seed", str(i), "--total-steps", str(total), "--logdir", root]
     cmd = [sys.executable, "-m", "derl_rnn.run", *fresh, "--run-name", f"writer-{i}"]
     first = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     while not run_folder.is_started(folder) and first.poll() is None:
         time.sleep(0.05)
-    time.sleep(0.5 * i)  # later into the run each time
+    time.sleep(2.0 * i)  # later into the run each time
     second = subprocess.run([sys.executable, "-m", "derl_rnn.run", "--resume", folder], capture_output=True, text=True)
     first.wait()
     ours = [line for line in second.stderr.splitlines() if line.startswith("python -m derl_rnn.run")]
-    broken = ([] if first.returncode == 0 else [f"the first run exited {first.returncode}"]) + promises_kept(folder)
+    broken = ([] if first.returncode == 0 else [f"the first run exited {first.returncode}"]) + promises_kept(
+        folder, total
+    )
     outcome = "kept: refused, exit 2"
     if second.returncode == 0:  # the first had finished: a resume of a finished run does nothing
         outcome = "kept (it ended before the second started)"
     elif not (second.returncode == 2 and len(ours) == 1 and "is in use: process" in ours[0]):
         broken.append(f"the second writer: exit {second.returncode}, {ours}")
-    return f"second writer {0.5 * i:.1f} s in", outcome if not broken else "; ".join(broken)
+    return f"second writer {2.0 * i:.1f} s in", outcome if not broken else "; ".join(broken)
 
 
 def disk_full_case(root: str, finished: str, leave: int) -> tuple[str, str]:
@@ -175,7 +177,7 @@ def main() -> int:
         rows.append(second_writer_case(args.root, i))
         print(f"{rows[-1][0]}: {rows[-1][1]}", flush=True)
     finished = os.path.join(args.root, "kill-1")
-    for leave in (0, 512, 4096, 12_000, 40_000):
+    for leave in (0, 512, 4096, 12_000, 40_000) if os.path.isdir(finished) else ():
         rows.append(disk_full_case(args.root, finished, leave))
         print(f"disk full, {rows[-1][0]}: {rows[-1][1]}", flush=True)
     kept = sum(r[1].startswith("kept") for r in rows[: args.trials])
