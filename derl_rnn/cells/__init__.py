@@ -28,7 +28,7 @@ from derl_rnn.cells.ltc import LTCCell
 from derl_rnn.cells.ltc_centred import CentredLTCCell
 from derl_rnn.cells.ltc_synaptic import SynapticLTCCell
 from derl_rnn.cells.node import NeuralODECell, RNNODECell
-from derl_rnn.cells.wiring import check_arguments, motor_count
+from derl_rnn.cells.wiring import check_arguments
 from derl_rnn.config import CELL_KINDS, OdeOptions
 from derl_rnn.config import ODE_CELLS as ODE_CELL_KINDS
 
@@ -71,16 +71,16 @@ def make_cell(
     ``name`` (Keras's layer name) makes its variables' paths, which checkpoints key on, stable.
     ``wiring`` (``cells.wiring.make_wiring``'s arguments) wires a synaptic LTC."""
     options = dataclasses.replace(ode or OdeOptions(), **overrides)
+    wired = {}
     if wiring is not None:
         if kind != "ltc_synaptic":
             raise ValueError(f"--wiring wires the synaptic LTC (ltc_synaptic), not {kind!r}")
         try:
-            motor_count(units, **wiring)
             check_arguments(units, **wiring)
         except TypeError as e:  # an argument the wiring does not take
             args = {k: v for k, v in wiring.items() if k != "kind"}
             raise ValueError(f"--wiring-args {args} do not fit --wiring {wiring['kind']}: {e}") from None
-        return SynapticLTCCell(units, name=name, wiring=wiring, **dataclasses.asdict(options))
+        wired = {"wiring": wiring}
     if kind == "gru":
         return keras.layers.GRUCell(units, name=name)
     if kind == "lstm":
@@ -88,5 +88,5 @@ def make_cell(
     if kind == "cfc":
         return CfCCell(units, dt=options.dt, name=name)
     if kind in ODE_CELLS:
-        return ODE_CELLS[kind](units, name=name, **dataclasses.asdict(options))
+        return ODE_CELLS[kind](units, name=name, **dataclasses.asdict(options), **wired)
     raise ValueError(f"unknown cell {kind!r}; choose from {', '.join(CELL_KINDS)}")

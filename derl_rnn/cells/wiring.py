@@ -156,6 +156,8 @@ _BUILDERS = {"full": _full, "random": _random, "ncp": _ncp, "autoncp": _autoncp}
 
 def check_arguments(units: int, kind: str = "full", **params) -> None:
     """A TypeError naming an argument that the wiring ``kind`` does not take, before any is built."""
+    if kind not in _BUILDERS:
+        raise ValueError(f"unknown wiring {kind!r}; choose from {', '.join(WIRINGS)}")
     inspect.signature(_BUILDERS[kind]).bind(units, 1, **params)
 
 
