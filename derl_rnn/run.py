@@ -7,7 +7,6 @@ The resolved config is written to ``RUN_DIR/config.json``.
 
 from __future__ import annotations
 
-import ctypes
 import os
 import signal
 import sys
@@ -15,10 +14,9 @@ import traceback
 
 from derl_rnn.cli import parse_config
 from derl_rnn.quiet import import_tensorflow
+from derl_rnn.stop_signals import die_with_parent
 
 PROG = "python -m derl_rnn.run"
-PR_SET_PDEATHSIG = 1  # prctl's option (linux/prctl.h)
-DIE_WITH_PARENT = "DERL_RNN_DIE_WITH_PARENT"  # set by the studies' launcher for the runs it starts
 ERROR_LOG = "error.log"  # RUN_DIR/error.log: the traceback of the env's exception that stopped the run
 
 
@@ -42,16 +40,6 @@ def finished(trainer) -> str:
         f"python -m derl_rnn.export {run_dir} OUT_DIR | tensorboard --logdir {os.path.dirname(run_dir) or '.'} | "
         f"{PROG} --resume {run_dir} --total-steps {more}"
     )
-
-
-def die_with_parent() -> None:
-    """Where a launcher asks for it (Linux): SIGTERM, so a stop with a checkpoint, when the launcher
-    dies, even by SIGKILL, instead of training on as an orphan."""
-    if os.environ.pop(DIE_WITH_PARENT, "") and sys.platform == "linux":
-        parent = os.getppid()
-        ctypes.CDLL(None).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
-        if os.getppid() != parent:  # it died before the request was made
-            os.kill(os.getpid(), signal.SIGTERM)
 
 
 def main(argv: list[str] | None = None) -> int:

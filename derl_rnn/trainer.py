@@ -5,9 +5,7 @@ from __future__ import annotations
 import collections
 import os
 import shutil
-import signal
 import sys
-import threading
 import time
 
 import keras
@@ -26,6 +24,7 @@ from derl_rnn.files import remove_temporaries
 from derl_rnn.logger import PROGRESS, TENSORBOARD, Logger, discard_logs, read_rows
 from derl_rnn.policy import build_policy
 from derl_rnn.runner import Runner, check_memory
+from derl_rnn.stop_signals import StopOnInterrupt
 
 ALGORITHMS = {"ppo": PPO, "reinforce": Reinforce}
 
@@ -165,31 +164,3 @@ class Trainer:
         finally:
             self.stop_signal = stop.signum
             logger.close()
-
-
-class StopOnInterrupt:
-    """While active, the first SIGINT, SIGTERM (what schedulers send before a kill) or SIGHUP (a
-    closed terminal) only sets ``requested`` and ``signum`` (the loop then stops at its next clean
-    point); the second raises KeyboardInterrupt where the program is. Outside the main thread,
-    where Python cannot install handlers, the signals keep their defaults."""
-
-    SIGNALS = {signal.SIGINT: "Ctrl-C", signal.SIGTERM: "SIGTERM", signal.SIGHUP: "SIGHUP"}
-
-    def __init__(self) -> None:
-        self.requested, self.signum, self.previous = False, None, {}
-
-    def __enter__(self) -> StopOnInterrupt:
-        if threading.current_thread() is threading.main_thread():
-            self.previous = {s: signal.signal(s, self._handle) for s in self.SIGNALS}
-        return self
-
-    def _handle(self, signum, frame) -> None:
-        if self.requested:
-            raise KeyboardInterrupt
-        self.requested, self.signum = True, signum
-        name = self.SIGNALS[signum]
-        print(f"\n{name}: stopping after this update with a checkpoint ({name} again: stop now)", file=sys.stderr)
-
-    def __exit__(self, *exc) -> None:
-        for s, handler in self.previous.items():
-            signal.signal(s, handler)

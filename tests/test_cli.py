@@ -180,7 +180,8 @@ NO_TENSORFLOW = """
 import contextlib, io, runpy, sys
 for module in ("derl_rnn.studies.runs", "derl_rnn.studies.launcher", "derl_rnn.studies.experiment",
                "derl_rnn.studies.search", "derl_rnn.envs.groups", "derl_rnn.envs.workers", "derl_rnn.run_folder",
-               "derl_rnn.analysis.curves", "derl_rnn.analysis.stats", "derl_rnn.analysis.failures"):
+               "derl_rnn.stop_signals", "derl_rnn.analysis.curves", "derl_rnn.analysis.stats",
+               "derl_rnn.analysis.failures"):
     __import__(module)
 for command in ("run", "evaluate", "export", "tune"):
     sys.argv = [command, "--help"]

@@ -23,7 +23,7 @@ from derl_rnn.evaluate import main as evaluate
 from derl_rnn.files import KILL_POINT, TEMP_SUFFIX
 from derl_rnn.logger import read_rows
 from derl_rnn.run import main
-from derl_rnn.trainer import StopOnInterrupt
+from derl_rnn.stop_signals import LAUNCHER_GONE, StopOnInterrupt
 
 TINY = "--env CartPole-v1 --num-envs 2 --steps-per-env 32 --epochs 2 --minibatches 2 --policy gru --units 8".split()
 STEP = 64  # env steps per update at TINY
@@ -209,7 +209,8 @@ def test_an_env_fault_is_the_envs_one_line_with_the_checkpoint_to_go_on_from(tmp
 
 @pytest.mark.slow
 def test_a_killed_launcher_takes_its_run_with_it(tmp_path):
-    """SIGKILL to the launcher: its run gets SIGTERM, stops with a checkpoint, and leaves the folder free."""
+    """SIGKILL to the launcher: its run is told (once per launcher thread that exits), stops after its
+    update with a checkpoint, and leaves the folder free."""
     script = (
         "import sys; from derl_rnn.config import PPOConfig; from derl_rnn.studies.launcher import launch; "
         "from derl_rnn.studies.runs import RunSpec; "
@@ -228,7 +229,8 @@ def test_a_killed_launcher_takes_its_run_with_it(tmp_path):
         time.sleep(0.1)
     assert run_folder.holder(str(folder)) is None
     log = (tmp_path / "r.log").read_text()
-    assert "SIGTERM: stopping after this update with a checkpoint" in log
+    assert "the launcher is gone: stopping after this update with a checkpoint" in log, log
+    assert "interrupted" in log and "continue with" in log, log
     assert steps(folder)[-1] == saved_step(folder) and temporaries(folder) == []
 
 
@@ -240,6 +242,18 @@ def test_the_second_stop_signal_stops_at_once(signum):
         with pytest.raises(KeyboardInterrupt):
             os.kill(os.getpid(), signum)
             time.sleep(1)  # the handler runs between bytecodes; this gives it a place to
+
+
+def test_the_launchers_death_told_again_is_one_request():
+    """Linux sends the parent-death signal once for each of the launcher's threads that exits."""
+    with StopOnInterrupt() as stop:
+        for _ in range(3):
+            os.kill(os.getpid(), LAUNCHER_GONE)
+            time.sleep(0.05)
+        assert stop.requested and stop.signum == LAUNCHER_GONE
+        with pytest.raises(KeyboardInterrupt):  # a stop asked for after it still stops at once
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(1)
 
 
 @contextlib.contextmanager

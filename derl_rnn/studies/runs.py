@@ -29,7 +29,7 @@ from collections.abc import Mapping
 from derl_rnn import run_folder
 from derl_rnn.cli import to_argv
 from derl_rnn.config import TrainConfig
-from derl_rnn.run import DIE_WITH_PARENT
+from derl_rnn.stop_signals import DIE_WITH_PARENT
 
 
 @dataclasses.dataclass(frozen=True)
@@ -82,7 +82,7 @@ def request_stop(root: str, name: str) -> None:
 def run_to_total(spec: RunSpec, root: str, env: Mapping[str, str], where: str = "") -> tuple[bool, int]:
     """Bring ``spec`` to its total now -> (whether it resumed, exit status; 0 when already finished).
     ``env`` is added to the run's environment; ``where`` (the machine) goes into its log. The run
-    gets SIGTERM (and stops with a checkpoint) if this process dies first (``run.DIE_WITH_PARENT``)."""
+    stops with a checkpoint if this process dies first (``stop_signals.die_with_parent``)."""
     try:
         args = plan(spec, root)
     except run_folder.Busy as e:  # taken since the launcher looked
