@@ -10,7 +10,7 @@ masked task with LTC cells. Writes ``ROOT/episode_length.png``, ``ROOT/failures.
 steps to 950 and final mean length per seed, and their IQM across seeds with 95% bootstrap
 intervals, with the ``stats`` extra).
 
-    python experiments/masked_cartpole.py [--quick | --tiny] [--workers N] [--seeds N]
+    python experiments/masked_cartpole.py [--quick | --tiny] [--workers N] [--seeds N] [--policies 'GRU 16,MLP 2x64']
 """
 
 import os
@@ -29,6 +29,7 @@ POLICIES = {  # kind, units, L
 
 def main(argv: list[str] | None = None) -> int:
     p = experiment.parser(__doc__)
+    p.add_argument("--policies", type=experiment.names(POLICIES), default=list(POLICIES), help="labels to train")
     args = p.parse_args(argv)
     root = experiment.root(args, __file__)
     steps = experiment.pick(args, full=400_000, quick=20_000, tiny=256)
@@ -40,6 +41,7 @@ def main(argv: list[str] | None = None) -> int:
             for s in seeds
         ]
         for label, (kind, units, seq_len) in POLICIES.items()
+        if label in args.policies
     }
     groups = experiment.train_groups(args, root, specs)
     print(

@@ -13,7 +13,6 @@ trend can only show part-way through training, where the report measured. Writes
     python experiments/neuron_count.py [--quick | --tiny] [--workers N] [--seeds N] [--total-steps N] [--neurons 5,8]
 """
 
-import argparse
 import os
 import sys
 
@@ -63,17 +62,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--total-steps", type=positive_int, default=None, help="train each policy this far (default: 400k; quick 20k)"
     )
-    p.add_argument("--neurons", default="", help="neuron counts, comma-separated (default: 5,6,7,8,16,32)")
+    counts = "neuron counts, comma-separated (default: 5,6,7,8,16,32)"
+    p.add_argument("--neurons", type=experiment.positive_ints, default=(), help=counts)
     args = p.parse_args(argv)
     root = experiment.root(args, __file__)
     steps = args.total_steps or experiment.pick(args, full=400_000, quick=20_000, tiny=256)
     budgets = experiment.pick(args, full=(50_000, 100_000, 150_000), quick=(10_000,), tiny=(128,))
-    counts = experiment.pick(args, full=(5, 6, 7, 8, 16, 32), quick=(5, 8, 32), tiny=(5, 6))
-    if args.neurons:
-        try:
-            counts = tuple(positive_int(n) for n in args.neurons.split(","))
-        except argparse.ArgumentTypeError as e:
-            p.error(f"--neurons: {e}")
+    counts = args.neurons or experiment.pick(args, full=(5, 6, 7, 8, 16, 32), quick=(5, 8, 32), tiny=(5, 6))
     seeds = range(experiment.pick(args, args.seeds, 1, 1))
     runs, eval_steps = experiment.pick(args, (20, 128), (20, 128), (2, 128))
     specs = {

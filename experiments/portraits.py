@@ -1,13 +1,13 @@
 """Report figs. 8-12 for a small and a large LTC policy: portraits, neuron responses, activations, cell.
 
-Trains a 5- and a 32-neuron LTC policy with the report's PPO settings on the cart-pole
+Trains a 5- and a 32-neuron LTC policy (``--neurons``) with the report's PPO settings on the cart-pole
 (or takes trained runs with ``--run-dir``), then writes to ``ROOT/figures/`` for each:
 phase and value portraits over (alpha, alpha_dot) and (x, x_dot) with the inner state
 at 0 (figs. 10, 12), each neuron's response over (alpha, alpha_dot) for inner states
 -1 to 1 (fig. 11), observations, actions and neuron states along one episode (fig. 8)
 and the drawing of the cell's connections and time constants (fig. 9).
 
-    python experiments/portraits.py [--quick | --tiny] [--run-dir RUN_DIR ...]
+    python experiments/portraits.py [--quick | --tiny] [--neurons 5,32 | --run-dir RUN_DIR ...]
 """
 
 import os
@@ -26,7 +26,8 @@ FIGURES = {"portraits": plot_portraits, "responses": plot_responses, "activation
 
 def main(argv: list[str] | None = None) -> int:
     p = experiment.parser(__doc__, seeds=False)
-    p.add_argument("--run-dir", nargs="*", default=[], help="trained runs to draw instead of training two")
+    p.add_argument("--run-dir", nargs="*", default=[], help="trained runs to draw instead of training")
+    p.add_argument("--neurons", type=experiment.positive_ints, default=(5, 32), help="the LTCs to train: neurons")
     args = p.parse_args(argv)
     for run_dir in args.run_dir:
         if not run_folder.is_run(run_dir):
@@ -35,7 +36,7 @@ def main(argv: list[str] | None = None) -> int:
     run_dirs = args.run_dir
     if not run_dirs:
         steps = experiment.pick(args, full=400_000, quick=20_000, tiny=256)
-        specs = [experiment.cartpole_run(args, f"ltc{n}-s0", "ltc", n, steps, 0) for n in (5, 32)]
+        specs = [experiment.cartpole_run(args, f"ltc{n}-s0", "ltc", n, steps, 0) for n in args.neurons]
         run_dirs = experiment.train_groups(args, root, {"runs": specs})["runs"]
     for run_dir in run_dirs:
         agent = Agent.load(run_dir)

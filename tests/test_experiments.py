@@ -13,29 +13,26 @@ PNG = b"\x89PNG"
 # script -> (files under ROOT, {CSV: its first column, one row per run or setting})
 TINY = {
     "cartpole_ltc_ppo": (["episode_length.png"], {"convergence.csv": ["LTC 5", "MLP 2x64"]}),
-    "neuron_count": (["failures.png"], {"failures.csv": ["5", "5", "6", "6"]}),  # at 128 steps and at the end
+    "neuron_count": (["failures.png"], {"failures.csv": ["5", "5"]}),  # at 128 steps and at the end
     "masked_cartpole": (
         ["episode_length.png"],
-        {name: ["LTC 16", "centred LTC 16", "GRU 16", "MLP 2x64"] for name in ("failures.csv", "summary.csv")},
+        {name: ["LTC 16", "MLP 2x64"] for name in ("failures.csv", "summary.csv")},
     ),
-    "portraits": (
-        [
-            f"figures/ltc{n}-s0_{kind}.png"
-            for n in (5, 32)
-            for kind in ("portraits", "responses", "activations", "cell")
-        ],
-        {},
-    ),
-    # two kinds stand for all nine: the script's loop is the same for each
+    "portraits": ([f"figures/ltc5-s0_{kind}.png" for kind in ("portraits", "responses", "activations", "cell")], {}),
     "every_cell": (
         ["cartpole.png", "masked.png"] + (["profile.png"] if stats.available() else []),
-        {"every_cell.csv": ["cartpole"] * 2 + ["masked"] * 2},
+        {"every_cell.csv": ["cartpole", "masked"]},
     ),
 }
 TINY["acrobot_gru_reinforce"] = (["episode_length.png"], {"final.csv": ["gru-baseline-s0"]})
 TINY["wired_ncp"] = (["cartpole.png", "masked.png"], {"wired_ncp.csv": ["cartpole", "masked"]})
+# one or two settings stand for a script's others: its loop is the same for each, and every run
+# is a process of its own that starts TensorFlow (most of a tiny run's cost)
 EXTRA = {
-    "every_cell": ["--kinds", "mlp,ltc"],
+    "neuron_count": ["--neurons", "5"],
+    "masked_cartpole": ["--policies", "LTC 16,MLP 2x64"],  # a recurrent policy on sequences, and the MLP
+    "portraits": ["--neurons", "5"],
+    "every_cell": ["--kinds", "ltc"],
     "acrobot_gru_reinforce": ["--settings", "baseline"],
     "wired_ncp": ["--policies", "autoncp"],  # the wired cell; the others are the scripts' usual kinds
 }
@@ -62,11 +59,11 @@ def test_tiny_minigrid_memory_study_writes_its_figure_and_table(tmp_path):
     pytest.importorskip("minigrid")
     import experiments.minigrid_memory as study
 
-    assert study.main(["--tiny", "--root", str(tmp_path), "--policies", "MLP 2x64,GRU 64"]) == 0
+    assert study.main(["--tiny", "--root", str(tmp_path), "--policies", "GRU 64"]) == 0
     with open(tmp_path / "return.png", "rb") as f:
         assert f.read(4) == PNG
     with open(tmp_path / "summary.csv") as f:
-        assert [row[0] for row in csv.reader(f)][1:] == ["MLP 2x64", "GRU 64"]
+        assert [row[0] for row in csv.reader(f)][1:] == ["GRU 64"]
 
 
 def test_experiment_bad_flags_exit_2_with_one_line(tmp_path, capsys):
@@ -78,6 +75,8 @@ def test_experiment_bad_flags_exit_2_with_one_line(tmp_path, capsys):
     for main, argv, named in [
         (neuron_count.main, ["--seeds", "0"], "'0'"),
         (neuron_count.main, ["--workers", "two"], "'two'"),
+        (neuron_count.main, ["--neurons", "5,0"], "'0'"),
+        (portraits.main, ["--neurons", "five"], "'five'"),
         (portraits.main, ["--run-dir", str(tmp_path)], str(tmp_path)),
         (acrobot.main, ["--settings", "blog,tuned"], "'tuned' is unknown; choose from blog, baseline"),
         (every_cell.main, ["--kinds", ""], "'' is unknown"),

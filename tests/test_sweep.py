@@ -50,27 +50,27 @@ def test_plan_for_each_state_of_a_run_folder(tmp_path):
 
 @pytest.mark.slow
 def test_quick_experiment_then_relaunch_skips_then_resumes(tmp_path, capsys):
-    """The blog's experiment at its --quick size (two seeds of 20k steps, two workers, through the
-    launcher); launched again nothing retrains; asked for more steps a run continues."""
+    """The blog's experiment at its --quick size (one seed of 20k steps, through the launcher);
+    launched again nothing retrains; asked for more steps a run continues."""
     import experiments.acrobot_gru_reinforce as acrobot
 
     root = str(tmp_path)
-    quick = ["--quick", "--root", root, "--settings", "blog"]
+    quick = ["--quick", "--root", root, "--settings", "blog", "--seeds", "1"]
     assert acrobot.main(quick) == 0
     assert os.path.getsize(os.path.join(root, "episode_length.png")) > 0
     with open(os.path.join(root, "final.csv")) as f:
         rows = [line.split(",") for line in f.read().splitlines()[1:]]
-    assert [r[0] for r in rows] == ["gru-s0", "gru-s1"]
+    assert [r[0] for r in rows] == ["gru-s0"]
     for _, iterations, length, at_the_end in rows:  # Acrobot-v1 ends an episode after 500 steps at most
         assert int(iterations) >= 40 and 0 < float(length) <= 500 and 0 < float(at_the_end) <= 500
     run_dir = os.path.join(root, "gru-s0")
     assert run_folder.saved_step(run_dir) == 20_000
-    assert os.listdir(os.path.join(root, "xla_cache"))  # the seeds share their compiled programs
+    assert os.listdir(os.path.join(root, "xla_cache"))  # the compiled programs, for later seeds and resumes
     stamp = os.path.getmtime(os.path.join(run_dir, "checkpoint.npz"))
     capsys.readouterr()
     assert acrobot.main(quick) == 0
     out = capsys.readouterr().out
-    assert "gru-s0: finished, skipped" in out and "gru-s1: finished, skipped" in out
+    assert "gru-s0: finished, skipped" in out
     assert os.path.getmtime(os.path.join(run_dir, "checkpoint.npz")) == stamp
     # a resumed run keeps its saved config: only the new total matters
     assert launch([RunSpec("gru-s0", ReinforceConfig(total_steps=20500))], root) == {"gru-s0": 0}

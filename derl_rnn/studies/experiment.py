@@ -66,6 +66,11 @@ def names(allowed: Iterable[str]) -> Callable[[str], list[str]]:
     return parse
 
 
+def positive_ints(text: str) -> tuple[int, ...]:
+    """An argparse type: comma-separated positive integers (neuron counts)."""
+    return tuple(positive_int(n) for n in text.split(","))
+
+
 def size(args: argparse.Namespace) -> str:
     return "tiny" if args.tiny else "quick" if args.quick else "full"
 
