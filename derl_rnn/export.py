@@ -33,6 +33,7 @@ nothing written; the export is written next to OUT_DIR and renamed into place wh
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import sys
 import tempfile
@@ -130,7 +131,8 @@ def export(run_dir: str, out_dir: str, onnx: bool = False) -> None:
     module = exported_module(ActorStep(policy, obs_norm, EnvSpec.of(cfg)))
     parent, name = os.path.split(os.path.abspath(out_dir))
     os.makedirs(parent, exist_ok=True)
-    tmp = tempfile.mkdtemp(prefix=f".{name}-", dir=parent)  # renamed into place once complete
+    remove_dead_exports(parent, name)
+    tmp = tempfile.mkdtemp(prefix=f".{name}.{os.getpid()}.", dir=parent)  # renamed into place once complete
     try:
         os.chmod(tmp, 0o755)  # an ordinary folder once renamed, not mkdtemp's private one
         sigs = signatures(module)
@@ -143,6 +145,25 @@ def export(run_dir: str, out_dir: str, onnx: bool = False) -> None:
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+
+
+def remove_dead_exports(parent: str, name: str) -> None:
+    """The temporary folders that exports to ``name`` killed before their rename left (SIGKILL
+    leaves no chance to clean up): each is named after its process, removed once that has ended."""
+    for entry in os.listdir(parent):
+        match = re.fullmatch(rf"\.{re.escape(name)}\.(\d+)\.\w+", entry)
+        if match and not alive(int(match[1])):
+            shutil.rmtree(os.path.join(parent, entry), ignore_errors=True)
+
+
+def alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's
+        return True
+    return True
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -205,7 +205,13 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(exported, tmp_path, cap
     assert sorted(os.listdir(tmp_path)) == ["dopri", "full"] and os.listdir(full) == ["keep"]
     empty = tmp_path / "empty"
     empty.mkdir()
+    ended = subprocess.Popen(["true"])
+    ended.wait()
+    killed, exporting = tmp_path / f".empty.{ended.pid}.x1", tmp_path / f".empty.{os.getpid()}.x2"
+    killed.mkdir(), exporting.mkdir()  # left by an export killed before its rename; one still at work
     assert main([run_dir, str(empty)]) == 0 and "saved_model.pb" in os.listdir(empty)
+    assert not killed.exists() and exporting.exists()
+    exporting.rmdir()
     assert sorted(os.listdir(tmp_path)) == ["dopri", "empty", "full"]  # no temporary folder left
 
 

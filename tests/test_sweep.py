@@ -78,6 +78,19 @@ def test_quick_experiment_then_relaunch_skips_then_resumes(tmp_path, capsys):
     assert run_folder.saved_step(run_dir) == 20_500
 
 
+def test_a_corrupt_run_folder_is_left_as_it_is_with_what_to_do(tmp_path, capsys):
+    root = str(tmp_path)
+    run_dir = fake_run(root, "corrupt", 1000, [500], saved_step=500)
+    with open(os.path.join(run_dir, "checkpoint.npz"), "wb") as f:
+        f.write(b"not a checkpoint")
+    before = sorted(os.listdir(run_dir))
+    assert launch([RunSpec("corrupt", ReinforceConfig(total_steps=1000))], root) == {"corrupt": 2}
+    (line,) = capsys.readouterr().out.strip().splitlines()
+    assert line.startswith("corrupt: ") and "checkpoint.npz" in line
+    assert line.endswith(f"left as it is; remove {run_dir} to train it anew")
+    assert sorted(os.listdir(run_dir)) == before
+
+
 def test_launch_flags_reach_the_launcher_and_bad_ones_exit_2(monkeypatch, capsys):
     import importlib.util
 

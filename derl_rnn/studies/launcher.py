@@ -56,7 +56,8 @@ def launch(
         try:
             args = plan(spec, root)
         except (ValueError, run_folder.Busy) as e:  # a corrupt or busy folder: the user decides what to do
-            print(f"{spec.name}: {e}; left as it is", flush=True)
+            anew = f"; remove {os.path.join(root, spec.name)} to train it anew"
+            print(f"{spec.name}: {e}; left as it is{'' if isinstance(e, run_folder.Busy) else anew}", flush=True)
             status[spec.name] = 2
             continue
         if args is None:
