@@ -107,7 +107,8 @@ def measure(policy: str, num_envs: int, setup: str, env: str, repeats: int, extr
     steps_per_env = 2048 // num_envs  # same 2048-step rollout as the default PPO settings
     flag = {"envpool": ["--envpool", "true"], "mujoco": ["--mujoco-batch", "true"]}
     where = flag.get(setup, ["--env-workers", setup])
-    flags = ["--policy", policy, "--num-envs", str(num_envs), *where, "--env", env, *extra]
+    total = ["--total-steps", str(steps_per_env * num_envs * 1000)]  # a multiple of the envs, any size of them
+    flags = ["--policy", policy, "--num-envs", str(num_envs), *where, "--env", env, *total, *extra]
     cfg = dataclasses.replace(parse_config(flags)[0], steps_per_env=steps_per_env)
     with tempfile.TemporaryDirectory() as run_dir:
         trainer = Trainer(cfg, run_dir)
