@@ -53,9 +53,9 @@ class StopOnInterrupt:
         return self
 
     def _handle(self, signum, frame) -> None:
-        if self.requested and signum == LAUNCHER_GONE:
-            return
         if self.requested:
+            if signum == LAUNCHER_GONE:
+                return
             raise KeyboardInterrupt
         self.requested, self.signum = True, signum
         name = self.SIGNALS[signum]

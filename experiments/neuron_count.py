@@ -62,8 +62,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--total-steps", type=positive_int, default=None, help="train each policy this far (default: 400k; quick 20k)"
     )
-    counts = "neuron counts, comma-separated (default: 5,6,7,8,16,32)"
-    p.add_argument("--neurons", type=experiment.positive_ints, default=(), help=counts)
+    neurons = "neuron counts, comma-separated (default: 5,6,7,8,16,32)"
+    p.add_argument("--neurons", type=experiment.positive_ints, default=(), help=neurons)
     args = p.parse_args(argv)
     root = experiment.root(args, __file__)
     steps = args.total_steps or experiment.pick(args, full=400_000, quick=20_000, tiny=256)

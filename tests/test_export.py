@@ -208,7 +208,8 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(exported, tmp_path, cap
     ended = subprocess.Popen(["true"])
     ended.wait()
     killed, exporting = tmp_path / f".empty.{ended.pid}.x1", tmp_path / f".empty.{os.getpid()}.x2"
-    killed.mkdir(), exporting.mkdir()  # left by an export killed before its rename; one still at work
+    killed.mkdir()  # left by an export killed before its rename
+    exporting.mkdir()  # an export still at work
     assert main([run_dir, str(empty)]) == 0 and "saved_model.pb" in os.listdir(empty)
     assert not killed.exists() and exporting.exists()
     exporting.rmdir()
