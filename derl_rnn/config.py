@@ -31,7 +31,8 @@ POLICY_KINDS = ("mlp", *CELL_KINDS)
 SOLVERS = ("euler", "rk4", "semi_implicit", "dopri")
 GRADS = ("bptt", "adjoint")
 REWARDS = ("env", "cartpole-report")
-WIRINGS = ("full", "random", "ncp", "autoncp")  # ncps's, for the synaptic LTC (derl_rnn/cells/wiring.py)
+WIRINGS = ("full", "random", "ncp", "autoncp")  # ncps's (derl_rnn/cells/wiring.py)
+WIRED_KINDS = ("ltc_synaptic", "cfc")  # the cells a wiring applies to
 
 
 def option(
@@ -216,7 +217,7 @@ class TrainConfig:
     )
     wiring: str = option(
         "",
-        "the synaptic LTC's wiring (ncps's): full, random, ncp or autoncp ('' = every synapse)",
+        "the wiring (ncps's) of an ltc_synaptic or cfc: full, random, ncp or autoncp ('' = every synapse)",
         choices=("", *WIRINGS),
     )
     wiring_args: dict = option(
@@ -300,15 +301,15 @@ class TrainConfig:
             unused.update(dict.fromkeys(("rtol", "atol"), f"it applies to --solver dopri, not {self.ode.solver}"))
         if self.reward != "cartpole-report":
             unused["control_penalty"] = f"it applies to --reward cartpole-report, not {self.reward}"
-        if "ltc_synaptic" not in kinds:
-            unused["wiring"] = unused["wiring_args"] = f"it applies to the synaptic LTC (ltc_synaptic), not to {nets}"
+        if not kinds & set(WIRED_KINDS):
+            unused["wiring"] = unused["wiring_args"] = f"it applies to {' and '.join(WIRED_KINDS)}, not to {nets}"
         elif not self.wiring:
             unused["wiring_args"] = "it applies to a --wiring"
         return unused
 
     @property
     def wiring_spec(self) -> dict | None:
-        """The synaptic LTC's ``wiring`` argument (``cells.wiring.make_wiring``'s), or None."""
+        """The wired cells' ``wiring`` argument (``cells.wiring.make_wiring``'s), or None."""
         return {"kind": self.wiring, **self.wiring_args} if self.wiring else None
 
     def to_dict(self) -> dict[str, Any]:

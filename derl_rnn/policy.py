@@ -16,7 +16,7 @@ import tensorflow as tf
 import tensorflow_probability as tfp
 
 from derl_rnn.cells import make_cell
-from derl_rnn.config import ODE_CELLS, OdeOptions, TrainConfig
+from derl_rnn.config import ODE_CELLS, WIRED_KINDS, OdeOptions, TrainConfig
 from derl_rnn.distributions import ActionDistribution
 from derl_rnn.obs_encoder import ObsEncoder
 from derl_rnn.spaces import ObsPart, action_size, obs_parts
@@ -88,7 +88,7 @@ class ActorCritic(keras.Model):
         out_dim = action_size(action_space)
         self._parts = tuple(parts.items()) if isinstance(parts, dict) else parts  # untracked by Keras
         self.encoder = ObsEncoder(parts, name="obs_encoder")
-        wired = lambda kind: wiring if kind == "ltc_synaptic" else None  # noqa: E731 - the synaptic LTCs
+        wired = lambda kind: wiring if kind in WIRED_KINDS else None  # noqa: E731 - the nets a wiring applies to
         self.actor = Encoder(actor, units, ode, wired(actor), name="actor")
         self.pi_head = keras.layers.Dense(
             out_dim, kernel_initializer=keras.initializers.Orthogonal(0.01), name="pi_head"

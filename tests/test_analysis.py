@@ -128,6 +128,19 @@ def test_curves_from_csv_and_tensorboard_agree(tmp_path):
     assert open(curves.plot_curves({"a": runs}, str(tmp_path / "c.png"), threshold=350), "rb").read(4) == PNG
 
 
+def test_a_wired_cfc_is_drawn_by_its_groups(tmp_path):
+    wiring = ("--wiring", "autoncp", "--wiring-args", '{"output_size": 1, "seed": 5}')
+    agent = Agent.load(saved_run(tmp_path / "run", "--policy", "cfc", "--units", "8", "--critic", "mlp", *wiring))
+    w = cell_drawing.cell_weights(agent)
+    cell = agent.policy.actor.cell
+    assert {g: list(n) for g, n in w["groups"].items()} == dict(zip(("inter", "command", "motor"), cell.neurons))
+    motor, command, inter = (w["groups"][g] for g in ("motor", "command", "inter"))
+    assert not w["w_in"][:, motor + command].any() and w["w_in"][:, inter].any()  # the inputs reach inter alone
+    assert not w["w_rec"][np.ix_(motor, inter)].any() and w["w_rec"][np.ix_(command, motor)].any()
+    assert w["tau"] is None and not w["w_out"][1:].any()
+    assert open(cell_drawing.draw_cell(agent, str(tmp_path / "cell.png")), "rb").read(4) == PNG
+
+
 def test_a_wired_synaptic_ltc_is_drawn_by_its_groups(tmp_path):
     flags = ("--policy", "ltc_synaptic", "--solver", "semi_implicit", "--units", "8", "--critic", "mlp")
     wiring = ("--wiring", "autoncp", "--wiring-args", '{"output_size": 1, "seed": 5}')

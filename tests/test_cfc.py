@@ -6,9 +6,12 @@ Small sizes and float64 where accuracy is the point; runs in well under a minute
 import keras
 import numpy as np
 import pytest
+import tensorflow as tf
 
 from derl_rnn.cells import make_cell
 from derl_rnn.cells.cfc import MODES, CfCCell
+from derl_rnn.cells.cfc_wired import LAYERS, WiredCfCCell
+from derl_rnn.cells.wiring import make_wiring
 from tests import helpers
 
 N_IN, UNITS, BATCH, SEQ = 3, 4, 2, 3
@@ -38,13 +41,15 @@ def sigmoid(v):
     return 1 / (1 + np.exp(-v))
 
 
-def np_step(cell, x, inputs):
-    """One CfC step in numpy from the paper's equations, reading the weights off the layer."""
+def np_step(cell, x, inputs, mask=None):
+    """One CfC step in numpy from the paper's equations, reading the weights off the layer;
+    ``mask`` (rows [inputs, x]) multiplies W1 and W2."""
     z = np.concatenate([inputs, x], axis=-1)
     for layer in cell.backbone:
         z = 1.7159 * np.tanh(0.666 * (z @ layer.kernel.numpy() + layer.bias.numpy()))
-    k, b, n = cell.head_kernel.numpy(), cell.head_bias.numpy(), UNITS
-    head = [z @ k[:, i * n : (i + 1) * n] + b[i * n : (i + 1) * n] for i in range(k.shape[1] // n)]
+    k, b, n = cell.head_kernel.numpy(), cell.head_bias.numpy(), cell.units
+    masks = [1.0 if mask is None else mask] * 2 + [1.0] * 2
+    head = [z @ (k[:, i * n : (i + 1) * n] * masks[i]) + b[i * n : (i + 1) * n] for i in range(k.shape[1] // n)]
     t = cell.dt
     if cell.mode == "pure":
         a, w_tau = cell.amplitude.numpy(), cell.w_tau.numpy()
@@ -69,6 +74,16 @@ def test_forward_matches_numpy(mode, layers, width):
     y, (new,) = cell(seq[:, 0], [x0])
     np.testing.assert_allclose(y.numpy(), np_step(cell, x0, seq[:, 0]), rtol=1e-12, atol=1e-12)
     np.testing.assert_array_equal(y.numpy(), new.numpy())
+
+
+def test_heads_start_apart_each_a_glorot_layer_of_its_own():
+    """ncps draws W1, W2, Wa and Wb one by one: they start different, each within glorot's bound."""
+    keras.utils.set_random_seed(0)
+    cell = CfCCell(UNITS, backbone_layers=0)
+    cell.build((None, N_IN))
+    heads = np.split(cell.head_kernel.numpy(), 4, axis=1)
+    assert all(not np.allclose(a, b) for i, a in enumerate(heads) for b in heads[i + 1 :])
+    assert all(np.abs(h).max() <= np.sqrt(6 / (N_IN + UNITS + UNITS)) for h in heads)
 
 
 def test_dt_is_the_elapsed_time_of_the_gate():
@@ -199,6 +214,116 @@ def test_matches_ncps_with_copied_weights(mode, layers):
     a = keras.layers.RNN(ours, return_sequences=True)(seq, initial_state=[x0]).numpy()
     b = keras.layers.RNN(theirs, return_sequences=True)(seq, initial_state=[x0]).numpy()
     np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-5)
+
+
+# ---- wired ---------------------------------------------------------------------------------
+
+WIRED = {  # ncps's wirings of 8 neurons: one layer of every neuron, and inter -> command -> motor
+    "full": (dict(kind="full", output_dim=3, seed=5), "FullyConnected(8, 3, 5)"),
+    "autoncp": (dict(kind="autoncp", output_size=2, sparsity_level=0.6, seed=9), "AutoNCP(8, 2, 0.6, 9)"),
+}
+
+
+def build_wired(wiring, mode="default", dtype="float64", seed=0):
+    keras.utils.set_random_seed(seed)
+    cell = WiredCfCCell(8, WIRED[wiring][0], dt=0.7, mode=mode, dtype=dtype)
+    cell.build((None, N_IN))
+    rng = np.random.default_rng(seed)
+    for v in cell.weights:
+        v.assign(0.5 * rng.normal(size=v.shape))
+    return cell
+
+
+def np_wired_step(cell, x, inputs):
+    """One step of the wired cell in numpy: each layer a masked CfC fed by the layer before."""
+    wiring = make_wiring(8, N_IN, **cell.wiring)
+    layers = [wiring.groups[g] for g in LAYERS] if wiring.groups else [list(range(8))]
+    new, feed, before = np.zeros_like(x), inputs, None
+    for layer, neurons in zip(cell.cells, layers):
+        synapses = wiring.sensory[:, neurons] if before is None else wiring.adjacency[np.ix_(before, neurons)]
+        mask = np.concatenate([np.abs(synapses), np.ones((len(neurons), len(neurons)))])
+        feed = new[:, neurons] = np_step(layer, x[:, neurons], feed, mask)
+        before = neurons
+    return new
+
+
+@pytest.mark.parametrize("mode", ["default", "pure"])
+@pytest.mark.parametrize("wiring", WIRED)
+def test_wired_forward_matches_numpy(wiring, mode):
+    """A 3-step sequence through keras.layers.RNN equals numpy; the outputs are the motor neurons."""
+    cell = build_wired(wiring, mode)
+    seq, _ = data()
+    x0 = np.random.default_rng(2).normal(size=(BATCH, 8))
+    rnn = keras.layers.RNN(cell, return_sequences=True, return_state=True, dtype=cell.dtype_policy)
+    out, state = rnn(seq, initial_state=[x0])
+    x = x0
+    for t in range(SEQ):
+        x = np_wired_step(cell, x, seq[:, t])
+        np.testing.assert_allclose(out.numpy()[:, t], x[:, : cell.output_size], rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(state.numpy(), x, rtol=1e-10, atol=1e-12)
+    assert cell.output_size == {"full": 3, "autoncp": 2}[wiring]
+
+
+def test_wired_masked_weights_stay_zero_through_training():
+    """Absent synapses start at zero weight in W1 and W2 and stay so through Adam steps, while the
+    present ones, and the unmasked time heads, move."""
+    keras.utils.set_random_seed(0)
+    cell = WiredCfCCell(8, WIRED["autoncp"][0])
+    rnn = keras.layers.RNN(cell, return_sequences=True)
+    seq, _ = data(dtype=np.float32)
+    rnn(seq)
+    before = [layer.head_kernel.numpy() for layer in cell.cells]
+    opt = keras.optimizers.Adam(learning_rate=0.05)
+    for _ in range(3):
+        with tf.GradientTape() as tape:
+            loss = tf.reduce_sum(tf.sin(3 * rnn(seq)))
+        opt.apply(tape.gradient(loss, cell.trainable_variables), cell.trainable_variables)
+    assert 0 < np.mean([(layer.head_mask == 0).mean() for layer in cell.cells]) < 0.5
+    for layer, start in zip(cell.cells, before):
+        kernel, mask = layer.head_kernel.numpy(), layer.head_mask
+        assert np.all(kernel[mask == 0] == 0) and np.all(start[mask == 0] == 0)
+        assert np.abs(kernel - start)[mask == 1].min() > 0
+
+
+@pytest.mark.parametrize("mode", ["default", "pure"])
+@pytest.mark.parametrize("wiring", WIRED)
+def test_wired_matches_ncps_with_copied_weights(wiring, mode, monkeypatch):
+    """ncps.keras.WiredCfCCell of the same wiring with random weights, copied over: the same outputs
+    and states (ours hold each neuron at its index, theirs layer by layer). ncps.keras masks W1 and
+    W2 by the signed polarity, ours by its size: the copy carries the sign."""
+    ncps_keras = pytest.importorskip("ncps.keras")
+    from ncps import wirings
+
+    monkeypatch.setattr(CfCCell, "ff_activation", staticmethod(lambda v: v))  # as NcpsKerasFlavour
+    keras.utils.set_random_seed(0)
+    theirs = ncps_keras.WiredCfCCell(eval(WIRED[wiring][1], vars(wirings)), mode=mode)  # noqa: S307 - a literal
+    theirs.build((None, N_IN))
+    ours = WiredCfCCell(8, WIRED[wiring][0], mode=mode)
+    ours.build((None, N_IN))
+    rng = np.random.default_rng(0)
+    for mine, their in zip(ours.cells, theirs._cfc_layers, strict=True):
+        for v in their.weights:
+            v.assign(0.5 * rng.normal(size=v.shape).astype(np.float32))
+        sign = their.sparsity_mask.numpy()
+        heads = [their.ff1_kernel * sign] + ([] if mode == "pure" else [their.ff2_kernel * sign])
+        biases = [their.ff1_bias] + ([] if mode == "pure" else [their.ff2_bias])
+        if mode == "pure":
+            mine.w_tau.assign(their.w_tau[0])
+            mine.amplitude.assign(their.A[0])
+        else:
+            heads += [their.time_a.kernel, their.time_b.kernel]
+            biases += [their.time_a.bias, their.time_b.bias]
+        mine.head_kernel.assign(np.concatenate(heads, axis=-1))
+        mine.head_bias.assign(np.concatenate(biases))
+    seq, _ = data(dtype=np.float32)
+    x0 = np.random.default_rng(2).normal(size=(BATCH, 8)).astype(np.float32)
+    layer_order = np.concatenate(ours.neurons)
+    a, a_state = keras.layers.RNN(ours, return_sequences=True, return_state=True)(seq, initial_state=[x0])
+    b, b_state = keras.layers.RNN(theirs, return_sequences=True, return_state=True)(
+        seq, initial_state=[x0[:, layer_order]]
+    )
+    np.testing.assert_allclose(a.numpy(), b.numpy(), rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(a_state.numpy()[:, layer_order], b_state.numpy(), rtol=1e-5, atol=1e-5)
 
 
 # ---- a policy ------------------------------------------------------------------------------

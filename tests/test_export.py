@@ -29,6 +29,7 @@ CASES = {
     "ltc-semi_implicit": ["--policy", "ltc", "--solver", "semi_implicit"],
     "ctrnn-euler-adjoint": ["--policy", "ctrnn", "--solver", "euler", "--grad", "adjoint"],
     "gru-discrete": ["--policy", "gru", "--env", "CartPole-v1", "--norm-obs", "false"],
+    "cfc-autoncp": ["--policy", "cfc", "--units", "8", "--wiring", "autoncp", "--wiring-args", '{"output_size": 1}'],
     "ltc_synaptic-autoncp": [
         *("--policy", "ltc_synaptic", "--solver", "semi_implicit", "--critic", "mlp"),
         *("--wiring", "autoncp", "--wiring-args", '{"output_size": 2, "seed": 3}'),

@@ -6,10 +6,10 @@ W_out) on the right. Every connection is drawn with width and colour by its weig
 relative to the strongest of its kind (W_in, W_rec, W_out), so each kind reads on its
 own scale; connections under ``min_weight`` of that are left out to keep 32-neuron
 cells legible. Neurons are coloured by their time constant tau, which only the
-continuous-time cells with a leak (LTC, CT-RNN, the synaptic LTC: cm / gleak) have. A
-synaptic LTC's synapse is drawn with its weight w signed by its reversal potential
-(excitatory +, inhibitory -); a wired one's neurons stand in columns by group (inter,
-command, motor) instead of on a circle.
+continuous-time cells with a leak (LTC, CT-RNN, the synaptic LTC: cm / gleak) have (a
+wired CfC's are grey). A synaptic LTC's synapse is drawn with its weight w signed by its
+reversal potential (excitatory +, inhibitory -), a wired CfC's by its W1; the neurons of
+an ncp wiring stand in columns by group (inter, command, motor) instead of on a circle.
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ from matplotlib.patches import Circle, FancyArrowPatch
 
 from derl_rnn.analysis.agent import Agent
 from derl_rnn.analysis.figures import obs_names, save_figure
+from derl_rnn.cells.cfc_wired import LAYERS, WiredCfCCell
 from derl_rnn.cells.ltc_synaptic import SynapticLTCCell
 from derl_rnn.cells.wiring import make_wiring
 
@@ -32,20 +33,26 @@ GROUP_COLUMNS = {"inter": 1.2, "command": 2.2, "motor": 3.2}  # x of a wired cel
 
 
 def cell_weights(agent: Agent) -> dict[str, np.ndarray]:
-    """-> w_in (inputs, N), w_rec (N from, N to), w_out (N, outputs), tau (N,) of the actor's cell,
-    and its wiring's groups (group -> neuron indices; empty but for a wired synaptic LTC)."""
+    """-> w_in (inputs, N), w_rec (N from, N to), w_out (N, outputs), tau (N,; None for a CfC) of the
+    actor's cell, and its wiring's groups (group -> neuron indices; empty but for an ncp wiring)."""
     cell = getattr(agent.policy.actor, "cell", None)
     if isinstance(cell, SynapticLTCCell):
-        head = agent.policy.pi_head.kernel.numpy()  # (motor neurons, outputs): v's first entries
-        w_out = np.zeros((cell.units, head.shape[1]), head.dtype)
-        w_out[: len(head)] = head
         signed = lambda p: (cell.param(p + "w") * np.sign(cell.param(p + "erev"))).numpy()  # noqa: E731
         groups = {} if cell.wiring is None else make_wiring(cell.units, len(cell.input_w.numpy()), **cell.wiring).groups
         tau = (cell.param("cm") / cell.param("gleak")).numpy()
-        return {"w_in": signed("sensory_"), "w_rec": signed(""), "w_out": w_out, "tau": tau, "groups": groups}
+        return {
+            "w_in": signed("sensory_"),
+            "w_rec": signed(""),
+            "w_out": _motor_out(agent, cell.units),
+            "tau": tau,
+            "groups": groups,
+        }
+    if isinstance(cell, WiredCfCCell):
+        return _wired_cfc_weights(agent, cell)
     if cell is None or not hasattr(cell, "tau"):
         raise ValueError(
-            f"the cell drawing needs a cell with time constants (ltc or ctrnn); policy {agent.cfg.policy!r} has none"
+            "the cell drawing needs a cell with time constants (ltc or ctrnn) or a wiring (ltc_synaptic, cfc); "
+            f"policy {agent.cfg.policy!r} has neither"
         )
     return {
         "w_in": cell.w_in.numpy(),
@@ -54,6 +61,33 @@ def cell_weights(agent: Agent) -> dict[str, np.ndarray]:
         "tau": cell.tau.numpy(),
         "groups": {},
     }
+
+
+def _motor_out(agent: Agent, units: int) -> np.ndarray:
+    """(units, outputs): the policy head's weights on the motor neurons (the state's first entries), 0 elsewhere."""
+    head = agent.policy.pi_head.kernel.numpy()
+    w_out = np.zeros((units, head.shape[1]), head.dtype)
+    w_out[: len(head)] = head
+    return w_out
+
+
+def _wired_cfc_weights(agent: Agent, cell: WiredCfCCell) -> dict[str, np.ndarray]:
+    """A wired CfC's synapses drawn by W1, the head its state takes while the time gate is closed."""
+    first = cell.cells[0]
+    w_in = np.zeros((first.head_kernel.shape[0] - first.units, cell.units), np.float32)
+    w_rec = np.zeros((cell.units, cell.units), np.float32)
+    before = None  # the layer whose neurons feed this one (None: the inputs)
+    for layer, neurons in zip(cell.cells, cell.neurons):
+        w1 = (layer.head_kernel.numpy() * layer.head_mask)[:, : layer.units]  # rows: [inputs, own neurons]
+        feed = w1[: -layer.units]
+        if before is None:
+            w_in[:, neurons] = feed
+        else:
+            w_rec[np.ix_(before, neurons)] = feed
+        w_rec[np.ix_(neurons, neurons)] = w1[-layer.units :]
+        before = neurons
+    groups = dict(zip(LAYERS, cell.neurons)) if len(cell.neurons) > 1 else {}
+    return {"w_in": w_in, "w_rec": w_rec, "w_out": _motor_out(agent, cell.units), "tau": None, "groups": groups}
 
 
 def _edge(ax, start, end, weight: float, width: float, rad: float = 0.0) -> None:
@@ -81,7 +115,7 @@ def _column(count: int, x: float) -> np.ndarray:
 
 def draw_cell(agent: Agent, path: str, min_weight: float | None = None) -> str:
     """Draw the actor's cell -> the PNG's path; ``min_weight`` defaults to 0.05, or 0.3 above
-    8 neurons. Raises ValueError for cells without time constants."""
+    8 neurons. Raises ValueError for cells with neither time constants nor a wiring."""
     w = cell_weights(agent)
     n_in, n = w["w_in"].shape
     n_out = w["w_out"].shape[1]
@@ -116,10 +150,13 @@ def draw_cell(agent: Agent, path: str, min_weight: float | None = None) -> str:
                 )
             else:
                 _edge(ax, src[i], dst[j], relative[i, j], width, rad=0.25 if name == "w_rec" else 0.0)
-    low, high = float(w["tau"].min()), float(w["tau"].max())
-    tau_norm = colors.Normalize(*((low, high) if high - low > 1e-3 * high else (0.9 * low, 1.1 * high)))
-    for i, (pos, tau) in enumerate(zip(neurons, w["tau"])):
-        ax.add_patch(Circle(pos, node, color=TAU_CMAP(tau_norm(tau)), ec="k", zorder=3))
+    tau = w["tau"]
+    if tau is not None:
+        low, high = float(tau.min()), float(tau.max())
+        tau_norm = colors.Normalize(*((low, high) if high - low > 1e-3 * high else (0.9 * low, 1.1 * high)))
+        fig.colorbar(cm.ScalarMappable(tau_norm, TAU_CMAP), ax=ax, label="time constant tau", shrink=0.6)
+    for i, pos in enumerate(neurons):
+        ax.add_patch(Circle(pos, node, color="0.45" if tau is None else TAU_CMAP(tau_norm(tau[i])), ec="k", zorder=3))
         ax.annotate(str(i + 1), pos, ha="center", va="center", fontsize=7 if n <= 16 else 5, color="w", zorder=4)
     for pos, name in zip(inputs, obs_names(agent)):
         ax.add_patch(Circle(pos, 0.07, color="0.6", zorder=3))
@@ -127,7 +164,6 @@ def draw_cell(agent: Agent, path: str, min_weight: float | None = None) -> str:
     for k, pos in enumerate(outputs):
         ax.add_patch(Circle(pos, 0.07, color="0.3", zorder=3))
         ax.annotate(f"u{k}" if n_out > 1 else "u", pos + (0.12, 0), ha="left", va="center")
-    fig.colorbar(cm.ScalarMappable(tau_norm, TAU_CMAP), ax=ax, label="time constant tau", shrink=0.6)
     fig.colorbar(
         cm.ScalarMappable(colors.Normalize(-1, 1), WEIGHT_CMAP),
         ax=ax,

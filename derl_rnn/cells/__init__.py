@@ -23,13 +23,14 @@ from typing import Any
 import keras
 
 from derl_rnn.cells.cfc import CfCCell
+from derl_rnn.cells.cfc_wired import WiredCfCCell
 from derl_rnn.cells.ctrnn import CTRNNCell
 from derl_rnn.cells.ltc import LTCCell
 from derl_rnn.cells.ltc_centred import CentredLTCCell
 from derl_rnn.cells.ltc_synaptic import SynapticLTCCell
 from derl_rnn.cells.node import NeuralODECell, RNNODECell
 from derl_rnn.cells.wiring import check_arguments
-from derl_rnn.config import CELL_KINDS, OdeOptions
+from derl_rnn.config import CELL_KINDS, WIRED_KINDS, OdeOptions
 from derl_rnn.config import ODE_CELLS as ODE_CELL_KINDS
 
 ODE_CELLS = {
@@ -55,6 +56,7 @@ __all__ = [
     "NeuralODECell",
     "RNNODECell",
     "SynapticLTCCell",
+    "WiredCfCCell",
 ]
 
 
@@ -69,12 +71,12 @@ def make_cell(
     """Build the cell called ``kind`` with ``ode`` (default ``OdeOptions()``) and ``overrides`` of its
     fields; the options only matter to ODE cells (cfc takes dt), but are checked for every kind.
     ``name`` (Keras's layer name) makes its variables' paths, which checkpoints key on, stable.
-    ``wiring`` (``cells.wiring.make_wiring``'s arguments) wires a synaptic LTC."""
+    ``wiring`` (``cells.wiring.make_wiring``'s arguments) wires a synaptic LTC or a CfC."""
     options = dataclasses.replace(ode or OdeOptions(), **overrides)
     wired = {}
     if wiring is not None:
-        if kind != "ltc_synaptic":
-            raise ValueError(f"--wiring wires the synaptic LTC (ltc_synaptic), not {kind!r}")
+        if kind not in WIRED_KINDS:
+            raise ValueError(f"--wiring wires {' and '.join(WIRED_KINDS)}, not {kind!r}")
         try:
             check_arguments(units, **wiring)
         except TypeError as e:  # an argument the wiring does not take
@@ -86,7 +88,11 @@ def make_cell(
     if kind == "lstm":
         return keras.layers.LSTMCell(units, name=name)
     if kind == "cfc":
-        return CfCCell(units, dt=options.dt, name=name)
+        return (
+            CfCCell(units, dt=options.dt, name=name)
+            if wiring is None
+            else WiredCfCCell(units, **wired, dt=options.dt, name=name)
+        )
     if kind in ODE_CELLS:
         return ODE_CELLS[kind](units, name=name, **dataclasses.asdict(options), **wired)
     raise ValueError(f"unknown cell {kind!r}; choose from {', '.join(CELL_KINDS)}")

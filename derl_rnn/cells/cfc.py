@@ -13,6 +13,8 @@ No solver: x' is the closed-form state after t, so one env step costs one pass o
 small Dense layers (the ODE options do not apply; ``make_cell`` passes only dt).
 Output = state = x'. All kernels glorot-uniform, biases 0, A = 1, w_tau = 0, no
 constraints (the abs in "pure" keeps its rate positive), as ncps initialises them.
+A ``mask`` (0/1, rows [I, x], columns the units; no backbone) multiplies W1 and W2,
+not Wa and Wb, as ncps's sparse CfC does: ``cfc_wired.py`` builds wired layers of it.
 
 The paper's x(t) = sigma(-f t) g + (1 - sigma(-f t)) h is this with f = t_a,
 g = ff2, h = ff1, plus ncps's offset t_b. Sign: sigmoid(-t_a t + t_b) follows the
@@ -27,6 +29,7 @@ only through the backbone.
 import numbers
 
 import keras
+import numpy as np
 from keras import ops
 
 MODES = ("default", "no_gate", "pure")
@@ -39,17 +42,19 @@ def lecun_tanh(v):
 
 def _glorot_blocks(blocks: int):
     """glorot_uniform drawn per (fan_in, units) block of a fused (fan_in, blocks * units) kernel,
-    so each head starts as if it were its own Dense layer, as in ncps."""
-    glorot = keras.initializers.GlorotUniform()
+    so each head starts as if it were its own Dense layer, as in ncps. One initializer per block:
+    a Keras initializer draws the same values at every call."""
 
     def init(shape, dtype=None):
         fan_in, width = shape
-        return ops.concatenate([glorot((fan_in, width // blocks), dtype) for _ in range(blocks)], axis=-1)
+        return ops.concatenate(
+            [keras.initializers.GlorotUniform()((fan_in, width // blocks), dtype) for _ in range(blocks)], axis=-1
+        )
 
     return init
 
 
-def _check_int(name: str, value, least: int) -> int:
+def check_int(name: str, value, least: int) -> int:
     if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < least:
         raise ValueError(f"{name} must be an int >= {least}, got {value!r}")
     return int(value)
@@ -69,10 +74,11 @@ class CfCCell(keras.layers.Layer):
         mode: str = "default",
         backbone_units=None,
         backbone_layers: int = 1,
+        mask: np.ndarray | None = None,
         **kwargs,
     ) -> None:
         super().__init__(**kwargs)
-        self.units = self.state_size = self.output_size = _check_int("units", units, 1)
+        self.units = self.state_size = self.output_size = check_int("units", units, 1)
         if not isinstance(dt, numbers.Real) or isinstance(dt, bool) or not dt > 0:
             raise ValueError(f"dt must be a number > 0, got {dt!r}")
         if mode not in MODES:
@@ -80,8 +86,23 @@ class CfCCell(keras.layers.Layer):
         self.dt, self.mode = float(dt), mode
         # One backbone layer as wide as the state (ncps: one of 128, sized for its sequence models):
         # a 64-unit cell on a 4-d observation then has 21k weights, 1.6x a 64-unit GRU, where 128 gives 3.1x.
-        self.backbone_units = self.units if backbone_units is None else _check_int("backbone_units", backbone_units, 1)
-        self.backbone_layers = _check_int("backbone_layers", backbone_layers, 0)
+        self.backbone_units = self.units if backbone_units is None else check_int("backbone_units", backbone_units, 1)
+        self.backbone_layers = check_int("backbone_layers", backbone_layers, 0)
+        if mask is not None and self.backbone_layers:
+            raise ValueError("a masked CfC has no backbone (backbone_layers=0), as in ncps")
+        self.synapse_mask = mask
+
+    def _head_mask(self, width: int) -> np.ndarray | None:
+        """The mask over the fused head kernel: W1 and W2 masked, Wa and Wb whole."""
+        mask = self.synapse_mask
+        if mask is None:
+            return None
+        if mask.shape != (width, self.units):
+            raise ValueError(f"mask must be (inputs + units, units) = {(width, self.units)}, got {mask.shape}")
+        whole = np.ones_like(mask)
+        blocks = [mask] if self.mode == "pure" else [mask, mask, whole, whole]  # [ff1 | ff2 | t_a | t_b]
+        # numpy, not a tensor: a constant inside each graph, which an ONNX export keeps as such
+        return np.concatenate(blocks, axis=1).astype(self.compute_dtype)
 
     def build(self, input_shape) -> None:
         width = input_shape[-1] + self.units
@@ -98,6 +119,9 @@ class CfCCell(keras.layers.Layer):
             shape=(width, heads * self.units), initializer=_glorot_blocks(heads), name="head_kernel"
         )
         self.head_bias = self.add_weight(shape=(heads * self.units,), initializer="zeros", name="head_bias")
+        self.head_mask = self._head_mask(width)
+        if self.head_mask is not None:  # absent synapses' weights: 0, and no gradient keeps them so
+            self.head_kernel.assign(self.head_kernel * self.head_mask)
         if self.mode == "pure":
             self.w_tau = self.add_weight(shape=(self.units,), initializer="zeros", name="w_tau")
             self.amplitude = self.add_weight(shape=(self.units,), initializer="ones", name="amplitude")
@@ -107,7 +131,8 @@ class CfCCell(keras.layers.Layer):
         z = ops.concatenate([inputs, state], axis=-1)
         for layer in self.backbone:
             z = layer(z)
-        pre = ops.matmul(z, self.head_kernel) + self.head_bias
+        kernel = self.head_kernel if self.head_mask is None else self.head_kernel * self.head_mask
+        pre = ops.matmul(z, kernel) + self.head_bias
         if self.mode == "pure":
             x = self.amplitude - self.amplitude * ops.exp(-self.dt * (ops.abs(self.w_tau) + ops.abs(pre))) * pre
             return x, [x]
