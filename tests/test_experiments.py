@@ -4,6 +4,8 @@
 import csv
 import importlib
 import os
+import sys
+import time
 
 import pytest
 
@@ -71,6 +73,7 @@ def test_experiment_bad_flags_exit_2_with_one_line(tmp_path, capsys):
     import experiments.every_cell as every_cell
     import experiments.neuron_count as neuron_count
     import experiments.portraits as portraits
+    import experiments.time_to_solve as time_to_solve
 
     for main, argv, named in [
         (neuron_count.main, ["--seeds", "0"], "'0'"),
@@ -80,6 +83,9 @@ def test_experiment_bad_flags_exit_2_with_one_line(tmp_path, capsys):
         (portraits.main, ["--run-dir", str(tmp_path)], str(tmp_path)),
         (acrobot.main, ["--settings", "blog,tuned"], "'tuned' is unknown; choose from blog, baseline"),
         (every_cell.main, ["--kinds", ""], "'' is unknown"),
+        (time_to_solve.main, ["--settings", "ltc-fast,gru-fast"], "'gru-fast' is unknown"),
+        (time_to_solve.main, ["--peers", str(tmp_path / "python")], str(tmp_path / "python")),
+        (time_to_solve.main, ["--settings", "main,sb3-ppo"], "sb3-ppo needs --peers"),
     ]:
         with pytest.raises(SystemExit) as stop:
             main([*argv, "--root", str(tmp_path / "out")])
@@ -87,3 +93,34 @@ def test_experiment_bad_flags_exit_2_with_one_line(tmp_path, capsys):
         err = capsys.readouterr().err
         assert len(err.strip().splitlines()) == 1 and named in err
     assert not (tmp_path / "out").exists()
+
+
+# a stand-in for a training run: writes progress.csv rows a second apart, then idles
+FAKE_RUN = """
+import csv, os, sys, time
+os.makedirs(sys.argv[1])
+with open(os.path.join(sys.argv[1], "progress.csv"), "w", newline="") as f:
+    w = csv.writer(f)
+    w.writerow(["step", "time", "episode_length"])
+    for step, length in [(100, ""), (200, 940), (300, float(sys.argv[2])), (400, float(sys.argv[2]))]:
+        w.writerow([step, step / 100, length])
+        f.flush()
+        time.sleep(0.3)
+time.sleep(float(sys.argv[3]))
+"""
+
+
+def test_time_to_solve_stops_a_run_at_its_first_solved_row(tmp_path):
+    from experiments.time_to_solve import watch
+
+    run_dir = str(tmp_path / "run")
+    solve = watch([sys.executable, "-c", FAKE_RUN, run_dir, "950", "60"], run_dir, dict(os.environ), limit_s=30)
+    assert (solve.steps, solve.training_s) == (300, 3.0)
+    assert 0.6 < solve.seconds < 20  # two rows 0.3 s apart before it, and the 60 s idle cut short
+    # unsolved: the run ends, or the limit comes first
+    for ends_after, limit_s in [(0, 30), (60, 3)]:
+        run_dir = str(tmp_path / f"unsolved-{limit_s}")
+        command = [sys.executable, "-c", FAKE_RUN, run_dir, "949", str(ends_after)]
+        start = time.perf_counter()
+        assert watch(command, run_dir, dict(os.environ), limit_s=limit_s).seconds is None
+        assert time.perf_counter() - start < 20
