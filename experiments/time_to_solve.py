@@ -69,7 +69,7 @@ def first_solved(progress: str) -> dict[str, str] | None:
 def watch(command: list[str], run_dir: str, env: dict[str, str], limit_s: float, poll_s: float = 0.05) -> Solve:
     """Start ``command`` (which writes ``run_dir/progress.csv``) and stop it at its first solved row."""
     start = time.perf_counter()
-    with open(os.path.join(run_dir + ".log"), "w") as log:
+    with open(run_dir + ".log", "w") as log:
         proc = subprocess.Popen(command, env=env, stdout=log, stderr=subprocess.STDOUT)
         try:
             while True:
