@@ -28,11 +28,14 @@ from derl_rnn.presets import PRESETS
 ODE_CELLS = ("ltc", "ltc_tanh", "ltc_centred", "ltc_synaptic", "ctrnn", "node", "rnnode")
 CELL_KINDS = ("gru", "lstm", "cfc", *ODE_CELLS)  # cfc: closed-form continuous-time, no solver
 POLICY_KINDS = ("mlp", *CELL_KINDS)
-SOLVERS = ("euler", "rk4", "semi_implicit", "dopri")
+SOLVERS = ("auto", "euler", "rk4", "semi_implicit", "dopri")
 GRADS = ("bptt", "adjoint")
 REWARDS = ("env", "cartpole-report")
 WIRINGS = ("full", "random", "ncp", "autoncp")  # ncps's (derl_rnn/cells/wiring.py)
 WIRED_KINDS = ("ltc_synaptic", "cfc")  # the cells a wiring applies to
+# the envs derl_rnn.envs.mujoco_batch restates, and from how many envs it steps them faster than SerialEnvs
+MUJOCO_BATCH_ENVS = ("InvertedPendulum-v5", "InvertedDoublePendulum-v5")
+MUJOCO_BATCH_FROM = 16
 
 
 def option(
@@ -124,7 +127,10 @@ class OdeOptions:
     has no solver, takes only ``dt``)."""
 
     solver: str = option(
-        "rk4", "ODE solver: fixed-step euler/rk4, the LTC's fused semi_implicit, or adaptive dopri", choices=SOLVERS
+        "auto",
+        "ODE solver: fixed-step euler/rk4, the LTC's fused semi_implicit, or adaptive dopri; "
+        "auto: semi_implicit for ltc_synaptic (rk4 with --grad adjoint), rk4 for the other cells",
+        choices=SOLVERS,
     )
     unfolds: int = option(6, "solver sub-steps per env step (dopri: sets its first step, dt/unfolds)", low=1)
     grad: str = option(
@@ -178,8 +184,12 @@ class TrainConfig:
     num_envs: int = option(16, "envs in the vector env", low=1)
     asynchronous: bool = option(False, "step each env in a subprocess of its own (gymnasium's AsyncVectorEnv)")
     envpool: bool = option(False, "step the envs with EnvPool's C++ vector env (the envpool extra)")
-    mujoco_batch: bool = option(
-        False, "step the MuJoCo cart-poles as one batch of MuJoCo data, without gymnasium's Python (the same numbers)"
+    mujoco_batch: str = option(
+        "auto",
+        "step the MuJoCo cart-poles as one batch of MuJoCo data, without gymnasium's Python (the same numbers); "
+        f"auto: where it is faster ({' and '.join(MUJOCO_BATCH_ENVS)}, from {MUJOCO_BATCH_FROM} envs, "
+        "in this process, without --obs-extras)",
+        choices=("auto", "true", "false"),
     )
     env_workers: int = option(
         0,
@@ -239,6 +249,8 @@ class TrainConfig:
     ode: OdeOptions = dataclasses.field(default_factory=OdeOptions, metadata={"help": "ODE cell options"})
 
     def __post_init__(self) -> None:
+        if isinstance(self.mujoco_batch, bool):  # configs from before "auto" hold a boolean
+            object.__setattr__(self, "mujoco_batch", str(self.mujoco_batch).lower())
         defaults = {**self.POLICY_DEFAULTS["*"], **self.POLICY_DEFAULTS.get(self.policy, {})}
         for name, value in defaults.items():
             if getattr(self, name) is None:
@@ -265,10 +277,12 @@ class TrainConfig:
                 f"--env-workers {self.env_workers} is more than --num-envs {self.num_envs}; each worker steps at "
                 f"least one env: use 0 to {self.num_envs}"
             )
-        if self.mujoco_batch and (self.envpool or self.env_workers or self.asynchronous):
+        if self.mujoco_batch == "true" and (self.envpool or self.env_workers or self.asynchronous):
             raise ValueError(
                 "--mujoco-batch true steps the envs in this process; leave out the other ways to step them"
             )
+        if self.mujoco_batch == "true" and self.obs_extras:
+            raise ValueError("--mujoco-batch true observes the env's own vector; leave out --obs-extras true")
         if self.envpool and (self.env_workers or self.asynchronous):
             flag = f"--env-workers {self.env_workers}" if self.env_workers else "--asynchronous true"
             raise ValueError(f"--envpool true steps the envs on EnvPool's own threads; leave out {flag}")
@@ -280,6 +294,14 @@ class TrainConfig:
             raise ValueError(f"--critic none is not allowed with --alg {self.alg} (it needs a value function)")
         if not isinstance(self.ode, OdeOptions):
             raise ValueError(f"ode must be OdeOptions, got {type(self.ode).__name__}")
+
+    @property
+    def batches_mujoco(self) -> bool:
+        """Whether the runner's envs step as one batch of MuJoCo data (``--mujoco-batch``, auto resolved)."""
+        if self.mujoco_batch != "auto":
+            return self.mujoco_batch == "true"
+        elsewhere = self.envpool or self.env_workers or self.asynchronous or self.obs_extras
+        return self.env in MUJOCO_BATCH_ENVS and self.num_envs >= MUJOCO_BATCH_FROM and not elsewhere
 
     @property
     def actor_critic(self) -> tuple[str, str]:

@@ -33,7 +33,7 @@ def test_ode_cells_get_their_own_ppo_defaults_unless_given():
 
 def test_the_python_config_equals_the_command_lines():
     assert PPOConfig(policy="ltc") == parse(["--policy", "ltc"])[0]
-    assert PPOConfig(policy="ltc").ode.solver == "rk4"
+    assert PPOConfig(policy="ltc").ode.solver == "auto"
     cfg = parse(["--policy", "ltc", "--cell-dt", "0.5", "--lr", "0.002", "--norm-obs", "false", "--seed", "3"])[0]
     assert cfg.ode.dt == 0.5
     assert parse(to_argv(cfg))[0] == cfg  # the launcher's round trip
@@ -55,6 +55,32 @@ def test_a_flat_config_json_still_loads():
     assert (cfg.units, cfg.ode.solver, cfg.ode.dt, cfg.ode.unfolds, cfg.epochs) == (5, "euler", 0.5, 6, 10)
     with pytest.raises(ValueError, match="unknown setting 'bogus'"):
         from_dict({**old, "bogus": 1})
+
+
+def test_the_mujoco_batch_is_on_where_it_is_faster_unless_told():
+    """auto: the two cart-poles from MUJOCO_BATCH_FROM envs in this process; a config.json from before
+    auto holds a boolean, and means what it said."""
+    from derl_rnn.config import MUJOCO_BATCH_ENVS, MUJOCO_BATCH_FROM
+    from derl_rnn.envs.mujoco_batch import TASKS
+
+    assert tuple(TASKS) == MUJOCO_BATCH_ENVS
+    n = MUJOCO_BATCH_FROM
+    assert PPOConfig().mujoco_batch == "auto" and PPOConfig(num_envs=n).batches_mujoco
+    assert PPOConfig(env="InvertedDoublePendulum-v5", num_envs=n).batches_mujoco
+    assert parse(["--mujoco-batch", "true", "--num-envs", "1"])[0].batches_mujoco
+    for off in (
+        ["--num-envs", str(n - 1)],
+        ["--env", "CartPole-v1"],
+        ["--env-workers", "2"],
+        ["--asynchronous", "true"],
+        ["--obs-extras", "true"],
+        ["--mujoco-batch", "false"],
+    ):
+        assert not parse(["--num-envs", str(n), *off])[0].batches_mujoco, off
+    for old in (False, True):
+        cfg = from_dict({"alg": "ppo", "mujoco_batch": old})
+        assert cfg.mujoco_batch == str(old).lower() and cfg.batches_mujoco is old
+        assert from_dict(cfg.to_dict()) == cfg
 
 
 def test_each_algorithm_has_its_own_defaults():

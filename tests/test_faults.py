@@ -389,6 +389,8 @@ BAD_RUNS = [
     (["--envpool", "true", "--env", "tests.toy_envs:Countdown-v0"], "EnvPool"),
     (["--mujoco-batch", "true", "--env", "CartPole-v1"], "--mujoco-batch true steps InvertedPendulum-v5"),
     (["--mujoco-batch", "true", "--env-workers", "2"], "--mujoco-batch true steps the envs in this process"),
+    (["--mujoco-batch", "true", "--obs-extras", "true"], "leave out --obs-extras true"),
+    (["--mujoco-batch", "yes"], "--mujoco-batch 'yes' is unknown; choose from auto, true, false"),
     (["--threads", "-1"], "--threads must be >= 0, got -1"),
     (["--cores", "0-3"], "--cores '0-3' is not a comma-separated list"),
     (["--cores", "999"], "--cores 999: this process may run on cores"),

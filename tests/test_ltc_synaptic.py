@@ -245,8 +245,25 @@ def test_policy_builds_from_the_command_line():
     """--policy ltc_synaptic makes an actor-critic whose cells are synaptic LTCs and can act."""
     from tests.helpers import trainer
 
-    t = trainer("--policy", "ltc_synaptic", "--env", "CartPole-v1", "--num-envs", "1", "--solver", "semi_implicit")
+    t = trainer("--policy", "ltc_synaptic", "--env", "CartPole-v1", "--num-envs", "1", "--units", "32")
     assert isinstance(t.policy.actor.cell, SynapticLTCCell)
+    assert t.cfg.ode.solver == "auto" and t.policy.actor.cell.options.solver == "semi_implicit"
+
+
+@pytest.mark.parametrize(
+    "kind, options, solver",
+    [
+        ("ltc_synaptic", {}, "semi_implicit"),  # ncps's step: rk4 overflows from about 16 units
+        ("ltc_synaptic", {"grad": "adjoint"}, "rk4"),  # the fused step has no continuous adjoint
+        ("ltc_synaptic", {"solver": "rk4"}, "rk4"),
+        ("ltc", {}, "rk4"),
+        ("ctrnn", {"grad": "adjoint"}, "rk4"),
+    ],
+)
+def test_solver_auto_is_each_cells_own(kind, options, solver):
+    cell = make_cell(kind, UNITS, **options)
+    assert cell.options.solver == solver
+    assert keras.layers.deserialize(keras.layers.serialize(cell)).options.solver == solver
 
 
 # ---- against ncps.keras's LTC ------------------------------------------------------------------

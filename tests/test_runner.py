@@ -89,7 +89,7 @@ def test_env_workers_and_the_mujoco_batch_collect_the_same_rollout_bit_for_bit(e
     """Groups of 2 and 1 envs in worker processes, or the MuJoCo batch: the same observations,
     actions, episode ends, truncation values and episode statistics as the envs in this process."""
     rollouts = []
-    for flags in (["--env-workers", "0"], where):
+    for flags in (["--env-workers", "0", "--mujoco-batch", "false"], where):
         t = trainer("--env", env, "--policy", "gru", "--units", "8", "--num-envs", "3", *flags)
         t.runner.reset(seed=0)
         rollouts.append([t.runner.collect(25), t.runner.collect(25)])

@@ -38,7 +38,7 @@ for any nonnegative weights and step. The flow is stiff for the explicit solvers
 by cm + epsilon): its decay rate (gleak + sum w s) / cm grows with the number of synapses,
 about units / 2 at ncps's initial values, and euler needs h times it below 2, rk4 below 2.8
 (h = dt / unfolds). At 6 unfolds rk4 holds up to about 16 units and overflows at 32; above
-that, use ``semi_implicit`` (ncps's only solver) or more unfolds.
+that, use ``semi_implicit`` (ncps's only solver, and ``--solver auto``'s for this cell) or more unfolds.
 
 Cost: the sensory half depends on the input alone, so it is summed once per env
 step into the drive u = [gleak vleak + sum w' s' E', gleak + sum w' s'] (the
@@ -88,6 +88,8 @@ class SynapticLTCCell(OdeCell):
     ``cells.wiring.make_wiring`` ({"kind": "autoncp", "output_size": 2, ...}): its masks multiply
     w and w' (the masked variables start at 0 and get no gradient), its polarities start E and
     E' (0 where no synapse, as ncps), and the outputs are its motor neurons 0 .. motor-1."""
+
+    auto_solver = "semi_implicit"
 
     def __init__(
         self, units: int, positive: str = "clip", epsilon: float = 1e-8, wiring: dict | None = None, **kwargs

@@ -185,11 +185,15 @@ class OdeCell(keras.layers.Layer):
     """
 
     semi_implicit_step: Step | None = None
+    auto_solver = "rk4"  # what --solver auto means for this cell (with --grad bptt; adjoint: rk4)
 
     def __init__(self, units: int, **kwargs: Any) -> None:
         """``kwargs``: ``OdeOptions`` fields (solver, unfolds, grad, rtol, atol, dt), the rest for Keras."""
         option_names = {f.name for f in dataclasses.fields(OdeOptions)}
-        self.options = OdeOptions(**{k: kwargs.pop(k) for k in option_names & set(kwargs)})
+        options = OdeOptions(**{k: kwargs.pop(k) for k in option_names & set(kwargs)})
+        if options.solver == "auto":
+            options = dataclasses.replace(options, solver="rk4" if options.grad == "adjoint" else self.auto_solver)
+        self.options = options
         super().__init__(**kwargs)
         if isinstance(units, bool) or not isinstance(units, numbers.Integral) or units < 1:
             raise ValueError(f"units must be an int >= 1, got {units!r}")

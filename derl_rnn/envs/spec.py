@@ -45,7 +45,7 @@ class EnvSpec:
             cfg.env_workers,
             cfg.asynchronous,
             cfg.envpool,
-            cfg.mujoco_batch,
+            cfg.batches_mujoco,
         )
 
 
