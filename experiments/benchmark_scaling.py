@@ -4,7 +4,9 @@ One setting is changed at a time from PPO + GRU 64 on InvertedPendulum-v5 with 1
 steps (2048 per update): the number of envs (the rollout kept at 2048 steps), the width, the
 sequence length L, the rollout size, and for the LTC 16 its solver's unfolds. Each setting
 trains in a fresh process (so its peak RSS is its own): a first update to compile, then the
-median of ``--repeats`` updates, each a rollout, an update and a checkpoint.
+median of ``--repeats`` updates, each a rollout, an update and a checkpoint; then, in the same
+process, MuJoCo's own step rate for the same model and number of envs (``mujoco_limit``), the
+limit the steps/s are given against.
 
     python experiments/benchmark_scaling.py                  # every sweep, about 10 minutes
     python experiments/benchmark_scaling.py --sweeps envs,units --repeats 3
@@ -39,6 +41,8 @@ def measure(flags: list[str], repeats: int) -> dict[str, float]:
     from derl_rnn.quiet import import_tensorflow
 
     import_tensorflow()
+    from mujoco_limit import mujoco_rate
+
     from derl_rnn.cli import parse_config
     from derl_rnn.trainer import Trainer
 
@@ -61,6 +65,7 @@ def measure(flags: list[str], repeats: int) -> dict[str, float]:
     steps = cfg.num_envs * cfg.steps_per_env
     return {
         "steps_per_s": steps / statistics.median(times),
+        "mujoco_per_s": mujoco_rate(cfg.env, cfg.num_envs, repeats),
         "rollout_s": statistics.median(rollout),
         "update_s": statistics.median(update),
         "first_s": first,
@@ -80,7 +85,9 @@ def main() -> None:
     unknown = set(a.sweeps.split(",")) - set(SWEEPS)
     if unknown:
         p.error(f"--sweeps {', '.join(sorted(unknown))} unknown; choose from {', '.join(SWEEPS)}")
-    print(f"{'sweep':9}{'setting':26}{'steps/s':>9}{'rollout s':>11}{'update s':>10}{'first s':>9}{'peak RSS MiB':>14}")
+    columns = [("mujoco/s", 10), ("steps/s", 9), ("/mujoco", 9), ("rollout s", 11), ("update s", 10)]
+    columns += [("first s", 9), ("peak RSS MiB", 14)]
+    print(f"{'sweep':9}{'setting':26}" + "".join(f"{name:>{width}}" for name, width in columns))
     for sweep in a.sweeps.split(","):
         for label, flags in SWEEPS[sweep]:
             child = [sys.executable, __file__, "--child", json.dumps(flags), "--repeats", str(a.repeats)]
@@ -89,7 +96,8 @@ def main() -> None:
                 sys.exit(f"{label} failed:\n{done.stderr[-2000:]}")
             r = json.loads(done.stdout.splitlines()[-1])
             print(
-                f"{sweep:9}{label:26}{r['steps_per_s']:>9,.0f}{r['rollout_s']:>11.3f}{r['update_s']:>10.3f}"
+                f"{sweep:9}{label:26}{r['mujoco_per_s']:>10,.0f}{r['steps_per_s']:>9,.0f}"
+                f"{r['steps_per_s'] / r['mujoco_per_s']:>9.2f}{r['rollout_s']:>11.3f}{r['update_s']:>10.3f}"
                 f"{r['first_s']:>9.1f}{r['rss_mib']:>14,.0f}",
                 flush=True,
             )

@@ -32,21 +32,13 @@ import numpy as np
 from derl_rnn.quiet import import_tensorflow
 
 import_tensorflow()  # before the imports below load it, so without TensorFlow's C++ start-up lines
+from mujoco_limit import median_rate, mujoco_rate  # noqa: E402  (experiments/, beside this script)
+
 from derl_rnn.cli import parse_config  # noqa: E402
 from derl_rnn.envs.make import make_vec_env  # noqa: E402
 from derl_rnn.envs.serial import SerialEnvs  # noqa: E402
 from derl_rnn.envs.spec import EnvSpec  # noqa: E402
 from derl_rnn.trainer import Trainer  # noqa: E402
-
-
-def median_rate(fn, steps: int, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return steps / statistics.median(times)
-
 
 STEPPERS = ("gymnasium", "serial", "mujoco")  # SyncVectorEnv, SerialEnvs, MujocoBatchEnvs
 
@@ -80,33 +72,11 @@ def raw_rate(env: str, num_envs: int, repeats: int, stepper: str = "gymnasium") 
     return rate
 
 
-def mujoco_rate(env: str, num_envs: int, repeats: int) -> float:
-    """Env steps/s of MuJoCo alone for ``num_envs`` copies of ``env``'s model (NaN if it has none)."""
-    import mujoco
-    from mujoco import rollout
-
-    probe = make_vec_env(EnvSpec(env), 1).envs[0].unwrapped
-    if not hasattr(probe, "model"):
-        return float("nan")
-    model, data, skip = probe.model, mujoco.MjData(probe.model), probe.frame_skip
-    mujoco.mj_forward(model, data)
-    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
-    state = np.empty(mujoco.mj_stateSize(model, spec))
-    mujoco.mj_getState(model, data, state, spec)
-    steps_per_env = 2048 // num_envs
-    low, high = model.actuator_ctrlrange.T
-    rng = np.random.default_rng(0)
-    control = np.repeat(rng.uniform(low, high, (num_envs, steps_per_env, model.nu)), skip, axis=1)
-    initial = np.tile(state, (num_envs, 1))
-    run = lambda: rollout.rollout(model, data, initial, control, initial_warmstart=None)  # noqa: E731
-    return median_rate(run, steps_per_env * num_envs, repeats)
-
-
 def measure(policy: str, num_envs: int, setup: str, env: str, repeats: int, extra: list[str]) -> dict[str, float]:
     """``setup``: a number of env workers, envpool, or mujoco (the MuJoCo batch)."""
     steps_per_env = 2048 // num_envs  # same 2048-step rollout as the default PPO settings
     flag = {"envpool": ["--envpool", "true"], "mujoco": ["--mujoco-batch", "true"]}
-    where = flag.get(setup, ["--env-workers", setup])
+    where = flag.get(setup, ["--env-workers", setup, "--mujoco-batch", "false"])
     total = ["--total-steps", str(steps_per_env * num_envs * 1000)]  # a multiple of the envs, any size of them
     flags = ["--policy", policy, "--num-envs", str(num_envs), *where, "--env", env, *total, *extra]
     cfg = dataclasses.replace(parse_config(flags)[0], steps_per_env=steps_per_env)
