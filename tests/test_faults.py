@@ -120,23 +120,29 @@ def test_a_kill_during_a_resumes_writes_loses_nothing(copy, file):
     assert steps(copy) == [STEP, 2 * STEP, 3 * STEP, 4 * STEP]
 
 
-STOPS = {  # a signal, the flags of the run it stops, its exit status (SIGHUP takes the same path: below)
-    "SIGINT": (signal.SIGINT, [], 130),
-    "SIGTERM with an env worker": (signal.SIGTERM, ["--env-workers", "1"], 143),
+STOPS = {  # a signal, the flags of the run it stops, whether all its processes get it, its exit status
+    "SIGINT": (signal.SIGINT, [], False, 130),  # SIGHUP takes the same path: below
+    "SIGTERM with an env worker": (signal.SIGTERM, ["--env-workers", "1"], False, 143),
+    # a terminal's Ctrl-C, timeout(1), kill -- -PGID and schedulers signal the env processes too
+    "SIGTERM to the group with an env worker": (signal.SIGTERM, ["--env-workers", "1"], True, 143),
+    "SIGINT to the group with AsyncVectorEnv": (signal.SIGINT, ["--asynchronous", "true"], True, 130),
 }
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", STOPS)
 def test_a_stop_signal_ends_with_a_checkpoint_one_line_and_128_plus_its_number(tmp_path, name):
-    signum, flags, code = STOPS[name]
+    signum, flags, group, code = STOPS[name]
     folder = tmp_path / "r"
     cmd = [sys.executable, "-m", "derl_rnn.run", *new_run(folder, 2000 * STEP, *flags)]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=group)
     deadline = time.time() + 180
     while time.time() < deadline and not run_folder.is_run(str(folder)):
         time.sleep(0.1)
-    proc.send_signal(signum)
+    if group:
+        os.killpg(proc.pid, signum)
+    else:
+        proc.send_signal(signum)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == code and "Traceback" not in err, err  # the env worker exits quietly too
     (line,) = our_lines(err)

@@ -10,11 +10,13 @@ an ended episode comes in ``info["final_obs"]``.
 from __future__ import annotations
 
 import json
+import os
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from gymnasium.vector import AutoresetMode
+from gymnasium.vector import AutoresetMode, async_vector_env
 
 from derl_rnn.config import REWARDS
 from derl_rnn.envs.spec import EnvSpec
@@ -74,8 +76,19 @@ def make_env(spec: EnvSpec, render_mode: str | None = None) -> gym.Env:
     return env
 
 
+def _async_worker(*args: Any) -> None:
+    """Gymnasium's ``AsyncVectorEnv`` worker in a session of its own, as ``envs.workers`` starts
+    its workers: a terminal's Ctrl-C, ``timeout`` and ``kill -- -PGID`` signal the trainer's whole
+    process group, and the trainer, which stops after its update with a checkpoint, needs its
+    envs until then. It closes them, or they see it gone."""
+    os.setsid()
+    async_vector_env._async_worker(*args)
+
+
 def make_vec_env(spec: EnvSpec, num_envs: int, asynchronous: bool = False) -> gym.vector.VectorEnv:
     """``num_envs`` copies of ``make_env(spec)``, auto-reset on the same step."""
     make: Callable[[], gym.Env] = lambda: make_env(spec)
-    cls = gym.vector.AsyncVectorEnv if asynchronous else gym.vector.SyncVectorEnv
-    return cls([make] * num_envs, autoreset_mode=AutoresetMode.SAME_STEP)
+    envs = [make] * num_envs
+    if asynchronous:
+        return gym.vector.AsyncVectorEnv(envs, autoreset_mode=AutoresetMode.SAME_STEP, worker=_async_worker)
+    return gym.vector.SyncVectorEnv(envs, autoreset_mode=AutoresetMode.SAME_STEP)
