@@ -25,7 +25,7 @@ from derl_rnn.presets import PRESETS
 
 # Names of the choices, here so that the command line can check them before TensorFlow loads;
 # derl_rnn.cells and derl_rnn.envs.make implement exactly these.
-ODE_CELLS = ("ltc", "ltc_tanh", "ltc_centred", "ltc_synaptic", "ctrnn", "node", "rnnode")
+ODE_CELLS = ("ltc", "ltc_report", "ltc_tanh", "ltc_synaptic", "ctrnn", "node", "rnnode")
 CELL_KINDS = ("gru", "lstm", "cfc", *ODE_CELLS)  # cfc: closed-form continuous-time, no solver
 POLICY_KINDS = ("mlp", *CELL_KINDS)
 SOLVERS = ("auto", "euler", "rk4", "semi_implicit", "dopri")
@@ -36,6 +36,10 @@ WIRED_KINDS = ("ltc_synaptic", "cfc")  # the cells a wiring applies to
 # the envs derl_rnn.envs.mujoco_batch restates, and from how many envs it steps them faster than SerialEnvs
 MUJOCO_BATCH_ENVS = ("InvertedPendulum-v5", "InvertedDoublePendulum-v5")
 MUJOCO_BATCH_FROM = 16
+# config.json's format: 2 since "ltc" names the centred LTC; a file without the field is format 1,
+# whose kinds FORMAT_1_KINDS renames (the report's LTC was "ltc", the centred one "ltc_centred")
+CONFIG_FORMAT = 2
+FORMAT_1_KINDS = {"ltc": "ltc_report", "ltc_centred": "ltc"}
 
 
 def option(
@@ -113,11 +117,13 @@ def policy_field(default: str) -> Any:
     return option(default, "actor network: mlp, gru, lstm, cfc or an ODE cell", choices=POLICY_KINDS)
 
 
-def critic_field(default: str) -> Any:
+def critic_field() -> Any:
     return option(
-        default,
-        "critic network: same (the actor's kind, own weights), none, or a policy kind",
+        None,
+        "critic network: same (the actor's kind, own weights), none, or a policy kind "
+        "(the default follows --policy and --alg: gru for a PPO ltc)",
         choices=("same", "none", *POLICY_KINDS),
+        kind=str,
     )
 
 
@@ -161,7 +167,7 @@ class OdeOptions:
 class TrainConfig:
     """What every algorithm shares: the env, the policy, the run folder, logging and checkpoints.
 
-    ``units`` and ``lr`` left at None take the policy's default from ``POLICY_DEFAULTS``
+    ``units``, ``lr`` and ``critic`` left at None take the policy's default from ``POLICY_DEFAULTS``
     (policy kind -> values, "*" for every other kind)."""
 
     alg: ClassVar[str]
@@ -172,14 +178,14 @@ class TrainConfig:
     RESUME_MAY_CHANGE: ClassVar[tuple[str, ...]] = (
         *("total_steps", "env_workers", "asynchronous", "mujoco_batch", "threads", "cores"),
     )
-    POLICY_DEFAULTS: ClassVar[dict[str, dict[str, Any]]] = {"*": {"units": 64, "lr": 3e-4}}
+    POLICY_DEFAULTS: ClassVar[dict[str, dict[str, Any]]] = {"*": {"units": 64, "lr": 3e-4, "critic": "same"}}
 
     env: str = env_field("InvertedPendulum-v5")
     env_kwargs: dict = option(
         {}, "keyword arguments of the env's constructor, as JSON, e.g. '{\"size\": 11}' (passed to gym.make)"
     )
     policy: str = policy_field("mlp")
-    critic: str = critic_field("same")
+    critic: str | None = critic_field()
     units: int | None = option(None, "width (MLP: two layers of it)", low=1, kind=int)
     num_envs: int = option(16, "envs in the vector env", low=1)
     asynchronous: bool = option(False, "step each env in a subprocess of its own (gymnasium's AsyncVectorEnv)")
@@ -335,8 +341,8 @@ class TrainConfig:
         return {"kind": self.wiring, **self.wiring_args} if self.wiring else None
 
     def to_dict(self) -> dict[str, Any]:
-        """What ``config.json`` holds: every field, the algorithm's name first."""
-        return {"alg": self.alg, **dataclasses.asdict(self)}
+        """What ``config.json`` holds: every field, the algorithm's name and the file's format first."""
+        return {"alg": self.alg, "format": CONFIG_FORMAT, **dataclasses.asdict(self)}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -344,10 +350,12 @@ class PPOConfig(TrainConfig):
     """PPO-Clip: the usual continuous-control settings (CleanRL/DERL), 2048 steps per rollout."""
 
     alg: ClassVar[str] = "ppo"
-    # the report's 16 neurons; the ODE cells learn faster at 1e-3 than at 3e-4
+    # the report's 16 neurons; the ODE cells learn faster at 1e-3 than at 3e-4; the LTC holds what it
+    # learns with a GRU critic (experiments/README.md, "An LTC that remembers and holds")
     POLICY_DEFAULTS: ClassVar[dict[str, dict[str, Any]]] = {
-        "*": {"units": 64, "lr": 3e-4},
+        "*": {"units": 64, "lr": 3e-4, "critic": "same"},
         **{kind: {"units": 16, "lr": 1e-3} for kind in ODE_CELLS},
+        "ltc": {"units": 16, "lr": 1e-3, "critic": "gru"},
     }
 
     norm_reward: bool = option(True, "divide rewards by the running std of the discounted return")
@@ -369,11 +377,10 @@ class ReinforceConfig(TrainConfig):
 
     alg: ClassVar[str] = "reinforce"
     needs_critic: ClassVar[bool] = False
-    POLICY_DEFAULTS: ClassVar[dict[str, dict[str, Any]]] = {"*": {"units": 16, "lr": 0.01}}
+    POLICY_DEFAULTS: ClassVar[dict[str, dict[str, Any]]] = {"*": {"units": 16, "lr": 0.01, "critic": "none"}}
 
     env: str = env_field("Acrobot-v1")
     policy: str = policy_field("gru")
-    critic: str = critic_field("none")
     num_envs: int = option(1, "envs in the vector env; each plays one episode per update", low=1)
     total_steps: int = option(500_000, "env steps to train for", low=1)
     steps_per_env: int = option(500, "the cap on one episode's length", low=1)
@@ -408,8 +415,17 @@ def with_preset(name: str, **overrides: Any) -> TrainConfig:
 def from_dict(values: dict[str, Any], source: str = "config") -> TrainConfig:
     """A config from ``to_dict``'s form or from the flat form (ODE options beside the other fields,
     as presets and flat ``config.json`` files hold them); fields it lacks take their defaults, so a
-    run folder whose config predates a field still resumes."""
+    run folder whose config predates a field still resumes. A ``format`` below ``CONFIG_FORMAT``
+    (``run_folder.read_config`` says 1 for a file without one) has its cell kinds renamed, so an old
+    run loads with the equations it was trained with."""
     values = dict(values)
+    fmt = values.pop("format", CONFIG_FORMAT)
+    if fmt not in (1, CONFIG_FORMAT):
+        raise ValueError(f"{source}: format {fmt!r} is unknown; this derl_rnn reads 1 to {CONFIG_FORMAT}")
+    if fmt == 1:
+        for name in ("policy", "critic"):
+            if values.get(name) in FORMAT_1_KINDS:
+                values[name] = FORMAT_1_KINDS[values[name]]
     alg = values.pop("alg", "ppo")
     if alg not in CONFIGS:
         raise ValueError(f"{source}: alg {alg!r} is unknown; choose from {', '.join(ALGS)}")

@@ -109,7 +109,7 @@ def read_config(run_dir: str) -> TrainConfig:
         raise ValueError(f"{path} cannot be read as JSON ({type(e).__name__}: {e})") from None
     if not isinstance(values, dict):
         raise ValueError(f"{path} holds a {type(values).__name__}, not a config")
-    return from_dict(values, source=path)
+    return from_dict({"format": 1, **values}, source=path)  # files from before the format field are format 1
 
 
 def write_config(cfg: TrainConfig, run_dir: str) -> None:

@@ -155,9 +155,11 @@ def main() -> None:
         ("gru", "rk4", "bptt"),
         ("ltc", "rk4", "bptt"),
         ("ltc", "semi_implicit", "bptt"),
-        ("ltc", "euler", "bptt"),
-        ("ltc", "rk4", "adjoint"),
-        ("ltc", "dopri", "adjoint"),
+        ("ltc_report", "rk4", "bptt"),
+        ("ltc_report", "semi_implicit", "bptt"),
+        ("ltc_report", "euler", "bptt"),
+        ("ltc_report", "rk4", "adjoint"),
+        ("ltc_report", "dopri", "adjoint"),
         ("ltc_synaptic", "semi_implicit", "bptt"),
         ("cfc", "-", "-"),
     ]
@@ -165,7 +167,7 @@ def main() -> None:
         configs += [("ncps_ltc", "fused x6", "bptt"), ("ncps_cfc", "-", "-")]
     if not args.quick:
         # the synaptic LTC's rk4 at 6 unfolds is unstable at 32 units (the state overflows): timed all the same
-        configs += [("ltc", "dopri", "bptt"), ("ltc_synaptic", "rk4", "bptt")] + [
+        configs += [("ltc_report", "dopri", "bptt"), ("ltc_synaptic", "rk4", "bptt")] + [
             (kind, solver, "bptt") for kind in ("ctrnn", "node", "rnnode") for solver in ("euler", "rk4", "dopri")
         ]
     print(

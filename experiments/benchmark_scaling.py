@@ -30,7 +30,9 @@ SWEEPS: dict[str, list[tuple[str, list[str]]]] = {
     "units": [(f"GRU {u}", ["--units", str(u)]) for u in (16, 64, 256)],
     "seq_len": [(f"L = {n}", ["--seq-len", str(n)]) for n in (1, 8, 32)],
     "rollout": [(f"{16 * n} steps per update", ["--steps-per-env", str(n)]) for n in (32, 128, 512)],
-    "unfolds": [(f"LTC 16, rk4 x{u}", ["--policy", "ltc", "--units", "16", "--unfolds", str(u)]) for u in (1, 6, 24)],
+    "unfolds": [
+        (f"LTC 16, rk4 x{u}", ["--policy", "ltc_report", "--units", "16", "--unfolds", str(u)]) for u in (1, 6, 24)
+    ],
 }
 
 

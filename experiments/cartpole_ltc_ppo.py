@@ -2,15 +2,16 @@
 
 ``InvertedPendulum-v5`` with the report's reward (-2 on failure, else 1 - 0.2 u^2) and
 its PPO settings (lr 2e-4, value coefficient 0.25, entropy 0, 2048-step rollouts,
-10 x 32 minibatches, global-norm clip 0.5), LTC actor and critic with 5, 8, 16 and 32
-neurons and the 2x64 MLP reference, several seeds each. The report's claims: the
+10 x 32 minibatches, global-norm clip 0.5), LTC actors with 5, 8, 16 and 32 neurons (``--ltcs``:
+the package's LTC with its GRU critic of the same size, and the report's LTC with an LTC critic)
+and the 2x64 MLP reference, several seeds each. The report's claims: the
 fastest LTC converges in about 30,000 steps, the MLP about 3 times faster, and fewer
 neurons learn more slowly. Writes ``ROOT/episode_length.png`` (the env's own episode
 length, mean of the last 20 episodes, against env steps) and ``ROOT/convergence.csv``:
 env steps to convergence, the first step where that mean reaches 950, and the final mean length,
 per seed and as the IQM across seeds with its 95% bootstrap interval (with the ``stats`` extra).
 
-    python experiments/cartpole_ltc_ppo.py [--quick | --tiny] [--workers N] [--seeds N]
+    python experiments/cartpole_ltc_ppo.py [--quick | --tiny] [--workers N] [--seeds N] [--ltcs ltc,ltc_report]
 """
 
 import os
@@ -24,12 +25,14 @@ from derl_rnn.studies import experiment
 
 def main(argv: list[str] | None = None) -> int:
     p = experiment.parser(__doc__)
+    experiment.add_ltcs_flag(p)
     args = p.parse_args(argv)
     root = experiment.root(args, __file__)
     steps = experiment.pick(args, full=400_000, quick=20_000, tiny=512)
     counts = experiment.pick(args, full=(5, 8, 16, 32), quick=(5, 16), tiny=(5,))
     seeds = range(experiment.pick(args, args.seeds, 1, 1))
-    settings = {f"LTC {n}": ("ltc", n) for n in counts} | {"MLP 2x64": ("mlp", 64)}
+    ltcs = {f"{experiment.LTCS[kind]} {n}": (kind, n) for kind in args.ltcs for n in counts}
+    settings = ltcs | {"MLP 2x64": ("mlp", 64)}
     specs = {
         label: [experiment.cartpole_run(args, f"{kind}{units}-s{s}", kind, units, steps, s) for s in seeds]
         for label, (kind, units) in settings.items()

@@ -1,7 +1,8 @@
-"""Memory on the cart-pole: velocities hidden (``--mask-obs 2,3``), LTC and centred LTC vs GRU vs MLP.
+"""Memory on the cart-pole: velocities hidden (``--mask-obs 2,3``), the LTC and the report's LTC vs GRU vs MLP.
 
 The policy sees only x and alpha; balancing needs the velocities, so a policy has to
-estimate them from what it has seen. The recurrent policies (LTC, centred LTC, GRU, 16 units)
+estimate them from what it has seen. The recurrent policies (the LTC with its GRU critic, the
+report's LTC, the GRU, 16 units)
 train with truncated BPTT over sequences of 8 steps (``--seq-len 8``: memory needs
 gradients through time), the MLP (2x64, memoryless) with single steps, all with the
 same budget and the report's PPO settings and reward. The report could not solve a
@@ -21,7 +22,7 @@ from derl_rnn.studies import experiment
 
 POLICIES = {  # kind, units, L
     "LTC 16": ("ltc", 16, 8),
-    "centred LTC 16": ("ltc_centred", 16, 8),
+    "report's LTC 16": ("ltc_report", 16, 8),
     "GRU 16": ("gru", 16, 8),
     "MLP 2x64": ("mlp", 64, 1),
 }

@@ -1,5 +1,5 @@
-"""Memory on MiniGrid: ``MiniGrid-MemoryS7-v0`` for the MLP, the GRU, the LSTM, the CfC, the centred
-LTC and the CT-RNN (the ``minigrid`` extra).
+"""Memory on MiniGrid: ``MiniGrid-MemoryS7-v0`` for the MLP, the GRU, the LSTM, the CfC, the LTC
+and the CT-RNN (the ``minigrid`` extra).
 
 The agent starts beside a cue object, walks down a corridor and must step onto the twin of the
 cue, one of two objects at its end; from the corridor's end the cue is out of view, so a
@@ -35,7 +35,7 @@ POLICIES = {  # label -> kind, units, L
     "GRU 64": ("gru", 64, 16),
     "LSTM 64": ("lstm", 64, 16),
     "CfC 64": ("cfc", 64, 16),
-    "centred LTC 32": ("ltc_centred", 32, 16),
+    "LTC 32": ("ltc", 32, 16),
     "CT-RNN 32": ("ctrnn", 32, 16),
 }
 PPO = dict(
@@ -48,6 +48,7 @@ PPO = dict(
     lr=1e-3,
     ent_coef=0.01,
     norm_reward=False,
+    critic="same",  # every policy's critic is a network of its own kind, the LTC's too
 )
 
 

@@ -1,16 +1,17 @@
 """Report fig. 13: failures of LTC policies against their neuron count, at matched training budgets.
 
-LTC policies with 5, 6, 7, 8, 16 and 32 neurons, several seeds each, trained with the
-report's PPO settings on the cart-pole (as in cartpole_ltc_ppo.py), keeping a checkpoint
-past every 50k env steps (``--keep-checkpoints``); the policies at 50k, 100k and 150k steps
-and at the end each go through the failure protocol: 20 runs of 128 steps with different
-seeds, every fall counted, reset and continued, deterministic actions. The report's finding:
-fewer failures with more neurons, 5 the smallest count that solves it (one 5-neuron policy
-had none). Policies measured only at the end of a long run all reach 0 failures, so the
-trend can only show part-way through training, where the report measured. Writes
+LTC policies with 5, 6, 7, 8, 16 and 32 neurons (``--ltcs``: the package's LTC with its GRU critic,
+and the report's LTC), several seeds each, trained with the report's PPO settings on the cart-pole
+(as in cartpole_ltc_ppo.py), keeping a checkpoint past every 50k env steps (``--keep-checkpoints``);
+the policies at 50k, 100k and 150k steps and at the end each go through the failure protocol: 20
+runs of 128 steps with different seeds, every fall counted, reset and continued, deterministic
+actions. The report's finding: fewer failures with more neurons, 5 the smallest count that solves it
+(one 5-neuron policy had none). Policies measured only at the end of a long run all reach 0
+failures, so the trend can only show part-way through training, where the report measured. Writes
 ``ROOT/failures.png`` (one point per policy and budget) and ``ROOT/failures.csv``.
 
     python experiments/neuron_count.py [--quick | --tiny] [--workers N] [--seeds N] [--total-steps N] [--neurons 5,8]
+        [--ltcs ltc,ltc_report]
 """
 
 import os
@@ -28,7 +29,8 @@ from derl_rnn.studies import experiment
 
 
 def plot_failures(points: list[tuple[str, int, int]], path: str, runs: int, steps: int) -> str:
-    """Scatter of (budget, neuron count, total failures): one colour per budget, side by side."""
+    """Scatter of (group, neuron count, total failures), a group being an LTC and a budget: one colour
+    per group, side by side."""
     counts, budgets = sorted({n for _, n, _ in points}), list(dict.fromkeys(b for b, _, _ in points))
     fig = Figure(figsize=(8, 4.5), layout="constrained")
     ax = fig.add_subplot()
@@ -44,7 +46,7 @@ def plot_failures(points: list[tuple[str, int, int]], path: str, runs: int, step
         ylabel=f"failures in {runs} runs x {steps} steps",
         title="LTC policies on the cart-pole: failures vs neuron count, by training budget",
     )
-    ax.legend(title="trained for")
+    ax.legend(title="policy, trained for")
     ax.grid(alpha=0.3)
     return save_figure(fig, path)
 
@@ -64,6 +66,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     neurons = "neuron counts, comma-separated (default: 5,6,7,8,16,32)"
     p.add_argument("--neurons", type=experiment.positive_ints, default=(), help=neurons)
+    experiment.add_ltcs_flag(p)
     args = p.parse_args(argv)
     root = experiment.root(args, __file__)
     steps = args.total_steps or experiment.pick(args, full=400_000, quick=20_000, tiny=256)
@@ -72,25 +75,25 @@ def main(argv: list[str] | None = None) -> int:
     seeds = range(experiment.pick(args, args.seeds, 1, 1))
     runs, eval_steps = experiment.pick(args, (20, 128), (20, 128), (2, 128))
     specs = {
-        n: [
-            experiment.cartpole_run(args, f"ltc{n}-s{s}", "ltc", n, steps, s, keep_checkpoints=budgets[0])
+        (kind, n): [
+            experiment.cartpole_run(args, f"{kind}{n}-s{s}", kind, n, steps, s, keep_checkpoints=budgets[0])
             for s in seeds
         ]
+        for kind in args.ltcs
         for n in counts
     }
     groups = experiment.train_groups(args, root, specs)
     rows = []
-    for n, dirs in groups.items():
+    for (kind, n), dirs in groups.items():
         for d in dirs:
             final = [] if steps in budgets else [(steps, None)]
             for budget, step in [*at_budgets(d, budgets), *final]:
                 report = failure_rate(Agent.load(d, step=step), runs, eval_steps)
-                rows.append((n, f"{budget:,}", os.path.basename(d), step or steps, report.total))
-    experiment.write_table(
-        os.path.join(root, "failures.csv"), ("neurons", "budget", "run", "checkpoint step", "failures"), rows
-    )
+                rows.append((experiment.LTCS[kind], n, f"{budget:,}", os.path.basename(d), step or steps, report.total))
+    header = ("policy", "neurons", "budget", "run", "checkpoint step", "failures")
+    experiment.write_table(os.path.join(root, "failures.csv"), header, rows)
     if rows:
-        points = [(b, n, f) for n, b, _, _, f in rows]
+        points = [(f"{ltc}, {b}", n, f) for ltc, n, b, _, _, f in rows]
         print(plot_failures(points, os.path.join(root, "failures.png"), runs, eval_steps))
     return 0 if rows else 1
 

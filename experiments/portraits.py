@@ -1,6 +1,6 @@
 """Report figs. 8-12 for a small and a large LTC policy: portraits, neuron responses, activations, cell.
 
-Trains a 5- and a 32-neuron LTC policy (``--neurons``) with the report's PPO settings on the cart-pole
+Trains a 5- and a 32-neuron policy of the report's LTC (``--neurons``) with the report's PPO settings on the cart-pole
 (or takes trained runs with ``--run-dir``), then writes to ``ROOT/figures/`` for each:
 phase and value portraits over (alpha, alpha_dot) and (x, x_dot) with the inner state
 at 0 (figs. 10, 12), each neuron's response over (alpha, alpha_dot) for inner states
@@ -36,7 +36,7 @@ def main(argv: list[str] | None = None) -> int:
     run_dirs = args.run_dir
     if not run_dirs:
         steps = experiment.pick(args, full=400_000, quick=20_000, tiny=256)
-        specs = [experiment.cartpole_run(args, f"ltc{n}-s0", "ltc", n, steps, 0) for n in args.neurons]
+        specs = [experiment.cartpole_run(args, f"ltc_report{n}-s0", "ltc_report", n, steps, 0) for n in args.neurons]
         run_dirs = experiment.train_groups(args, root, {"runs": specs})["runs"]
     for run_dir in run_dirs:
         agent = Agent.load(run_dir)

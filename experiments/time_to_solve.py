@@ -42,10 +42,10 @@ REPORT = ["--preset", "cartpole-report", "--total-steps", "400000"]  # fig. 14's
 SETTINGS: dict[str, list[str]] = {
     "ltc-fast": ["--preset", "cartpole-ltc-fast", "--total-steps", "60000"],
     "mlp-fast": ["--preset", "cartpole-mlp-fast", "--total-steps", "60000"],
-    "main": ["--alg", "ppo", "--policy", "ltc"],  # the README's main command: LTC 16, package defaults
+    "main": ["--alg", "ppo", "--policy", "ltc"],  # the README's main command: LTC 16 (GRU critic), defaults
     "mlp-report": [*REPORT, "--policy", "mlp"],
     "gru-report": [*REPORT, "--policy", "gru"],
-    "ltc-report": [*REPORT, "--policy", "ltc", "--units", "16"],
+    "ltc-report": [*REPORT, "--policy", "ltc_report", "--units", "16"],
 }
 CACHES = ("cold", "warm")  # in this order: the cold run fills the folder that the warm run reads
 PEERS = ("sb3-ppo", "sb3-recurrent-ppo")  # experiments/peer_time_to_solve.py --algo

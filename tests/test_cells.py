@@ -14,7 +14,7 @@ import tensorflow as tf
 from derl_rnn.cells import CELL_KINDS, make_cell
 from tests.helpers import assert_keras_file_round_trip, directional_derivatives, loss_and_grads, np_integrate
 
-ODE_KINDS = ("ltc", "ltc_tanh", "ltc_centred", "ctrnn", "node", "rnnode")
+ODE_KINDS = ("ltc", "ltc_report", "ltc_tanh", "ctrnn", "node", "rnnode")
 N_IN, UNITS, BATCH, SEQ = 3, 4, 2, 3
 
 
@@ -43,7 +43,7 @@ def np_flow(kind, w, x, inputs):
 
 def ltc_rest(kind, w):
     """The centred LTC's resting drive e / tau (0 for the others)."""
-    return w["rest"] / softplus(w["tau_raw"]) if kind == "ltc_centred" else 0.0
+    return w["rest"] / softplus(w["tau_raw"]) if kind == "ltc" else 0.0
 
 
 def ltc_decay(kind, w):
@@ -278,10 +278,10 @@ def test_node_starts_from_zero_projection():
 
 
 def test_centred_ltc_rests_at_zero_with_spread_time_constants():
-    """At its initial weights a zero input leaves a zero state at zero (the plain LTC's drifts to
+    """At its initial weights a zero input leaves a zero state at zero (the report's LTC's drifts to
     about A/3); |A_i| = 2.5 for every neuron; tau_i within [1, 10]."""
     keras.utils.set_random_seed(0)
-    cell, plain = make_cell("ltc_centred", 16), make_cell("ltc", 16)
+    cell, plain = make_cell("ltc", 16), make_cell("ltc_report", 16)
     zeros = tf.zeros((1, N_IN))
     rest = cell(zeros, [tf.zeros((1, 16))])[0].numpy()
     drift = plain(zeros, [tf.zeros((1, 16))])[0].numpy()

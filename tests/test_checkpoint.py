@@ -8,7 +8,8 @@ import pytest
 
 from derl_rnn import checkpoint, run_folder
 from derl_rnn.actor_step import load_policy
-from derl_rnn.config import CELL_KINDS
+from derl_rnn.cells import CentredLTCCell, LTCCell
+from derl_rnn.config import CELL_KINDS, CONFIG_FORMAT
 from tests.helpers import trainer
 
 TINY = ["--env", "CartPole-v1", "--num-envs", "2", "--units", "4"]
@@ -90,6 +91,25 @@ def test_a_checkpoint_from_a_newer_format_is_refused(tmp_path):
     np.savez(tmp_path / "checkpoint.npz", **{**data, "format": np.array(checkpoint.FORMAT + 1)})
     with pytest.raises(ValueError, match="upgrade"):
         checkpoint.load(str(tmp_path / "checkpoint.npz"), trainer(*TINY, "--policy", "mlp").policy)
+
+
+def test_a_run_folder_from_before_ltc_named_the_centred_ltc_loads_what_it_trained(tmp_path):
+    """A config.json of format 1 (no format field) named the report's LTC "ltc" and the centred one
+    "ltc_centred": each loads as the cell it was trained as, with its weights, and says so."""
+    for old, new, cell in (("ltc", "ltc_report", LTCCell), ("ltc_centred", "ltc", CentredLTCCell)):
+        folder = tmp_path / old
+        source = trainer(*TINY, "--policy", new, "--critic", "same", run_dir=str(folder))
+        randomise(source.policy.weights, 2)
+        os.makedirs(folder)
+        run_folder.write_config(source.cfg, str(folder))
+        source.save()
+        values = json.loads((folder / run_folder.CONFIG).read_text())
+        assert values.pop("format") == CONFIG_FORMAT
+        (folder / run_folder.CONFIG).write_text(json.dumps({**values, "policy": old, "critic": "same"}))
+        policy, _, cfg = load_policy(str(folder))
+        assert cfg.actor_critic == (new, new) and type(policy.actor.cell) is cell
+        for a, b in zip(source.policy.weights, policy.weights):
+            np.testing.assert_array_equal(a.numpy(), b.numpy())
 
 
 def test_kept_checkpoints_are_evaluated_by_step(tmp_path, capsys):

@@ -31,6 +31,23 @@ def test_ode_cells_get_their_own_ppo_defaults_unless_given():
     assert (parse(["--policy", "gru"])[0].units, parse(["--policy", "gru"])[0].lr) == (64, 3e-4)
 
 
+def test_ltc_is_the_centred_ltc_with_a_gru_critic_and_format_1_names_the_old_kinds():
+    """PPO's "ltc" has a GRU critic unless told; the other kinds a critic of their own kind, REINFORCE
+    none. Format 1 (config.json without a format) named the report's LTC "ltc", the centred one
+    "ltc_centred"."""
+    assert PPOConfig(policy="ltc").actor_critic == ("ltc", "gru")
+    assert parse(["--policy", "ltc", "--critic", "same"])[0].actor_critic == ("ltc", "ltc")
+    assert PPOConfig(policy="ltc_report").actor_critic == ("ltc_report", "ltc_report")
+    assert ReinforceConfig(policy="ltc").critic == "none"
+    assert from_dict({"format": 1, "policy": "ltc", "critic": "same"}).actor_critic == ("ltc_report", "ltc_report")
+    assert from_dict({"format": 1, "policy": "ltc_centred", "critic": "gru"}).actor_critic == ("ltc", "gru")
+    assert from_dict({"format": 1, "policy": "gru", "critic": "ltc"}).critic == "ltc_report"
+    with pytest.raises(ValueError, match="format 3 is unknown"):
+        from_dict({"format": 3})
+    with pytest.raises(ValueError, match="--policy 'ltc_centred' is unknown"):
+        PPOConfig(policy="ltc_centred")
+
+
 def test_the_python_config_equals_the_command_lines():
     assert PPOConfig(policy="ltc") == parse(["--policy", "ltc"])[0]
     assert PPOConfig(policy="ltc").ode.solver == "auto"

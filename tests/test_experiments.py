@@ -14,13 +14,13 @@ from derl_rnn.analysis import stats
 PNG = b"\x89PNG"
 # script -> (files under ROOT, {CSV: its first column, one row per run or setting})
 TINY = {
-    "cartpole_ltc_ppo": (["episode_length.png"], {"convergence.csv": ["LTC 5", "MLP 2x64"]}),
-    "neuron_count": (["failures.png"], {"failures.csv": ["5", "5"]}),  # at 128 steps and at the end
+    "cartpole_ltc_ppo": (["episode_length.png"], {"convergence.csv": ["LTC 5", "report's LTC 5", "MLP 2x64"]}),
+    "neuron_count": (["failures.png"], {"failures.csv": ["LTC", "LTC"]}),  # at 128 steps and at the end
     "masked_cartpole": (
         ["episode_length.png"],
         {name: ["LTC 16", "MLP 2x64"] for name in ("failures.csv", "summary.csv")},
     ),
-    "portraits": ([f"figures/ltc5-s0_{kind}.png" for kind in ("portraits", "responses", "activations", "cell")], {}),
+    "portraits": ([f"figures/ltc_report5-s0_{kind}.png" for kind in ("portraits", "responses", "activations", "cell")], {}),
     "every_cell": (
         ["cartpole.png", "masked.png"] + (["profile.png"] if stats.available() else []),
         {"every_cell.csv": ["cartpole", "masked"]},
@@ -31,7 +31,7 @@ TINY["wired_ncp"] = (["cartpole.png", "masked.png"], {"wired_ncp.csv": ["cartpol
 # one or two settings stand for a script's others: its loop is the same for each, and every run
 # is a process of its own that starts TensorFlow (most of a tiny run's cost)
 EXTRA = {
-    "neuron_count": ["--neurons", "5"],
+    "neuron_count": ["--neurons", "5", "--ltcs", "ltc"],
     "masked_cartpole": ["--policies", "LTC 16,MLP 2x64"],  # a recurrent policy on sequences, and the MLP
     "portraits": ["--neurons", "5"],
     "every_cell": ["--kinds", "ltc"],

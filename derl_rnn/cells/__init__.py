@@ -14,6 +14,11 @@ step of length ``dt`` as ``OdeOptions`` say: the solver (euler, rk4, semi_implic
 [LTC only], adaptive dopri), its sub-steps, and the gradient (bptt through the
 solver, or the adjoint method, whose memory does not grow with the sub-steps).
 The README's results compare their accuracy, speed and memory.
+
+Of the LTCs, "ltc" is the centred LTC (``ltc_centred.py``), which remembers and holds what it
+learns; "ltc_report" is the report's per-neuron LTC (``ltc.py``), "ltc_tanh" the same with the
+report's tanh, "ltc_synaptic" Hasani et al.'s per-synapse LTC. Run folders from before the
+centred LTC took the name "ltc" load with the equations they were trained with (``config.FORMAT_1_KINDS``).
 """
 
 import dataclasses
@@ -34,9 +39,9 @@ from derl_rnn.config import CELL_KINDS, WIRED_KINDS, OdeOptions
 from derl_rnn.config import ODE_CELLS as ODE_CELL_KINDS
 
 ODE_CELLS = {
-    "ltc": LTCCell,
+    "ltc": CentredLTCCell,
+    "ltc_report": LTCCell,
     "ltc_tanh": functools.partial(LTCCell, activation="tanh"),
-    "ltc_centred": CentredLTCCell,
     "ltc_synaptic": SynapticLTCCell,
     "ctrnn": CTRNNCell,
     "node": NeuralODECell,

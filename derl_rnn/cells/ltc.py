@@ -1,4 +1,4 @@
-"""Liquid time-constant cell (report section 1.3 and eq. 5, Hasani & Lechner).
+"""The report's liquid time-constant cell (kinds "ltc_report" and "ltc_tanh"; report section 1.3, eq. 5).
 
     dx_i/dt = -x_i / tau_i + f_i (A_i - x_i),
     f_i = sigma(sum_j W_in_ij I_j + sum_j W_rec_ij x_j + mu_i)
@@ -7,7 +7,7 @@ tau_i = softplus(tau_raw_i) > 0, initialised to 1; A_i (the reversal potential,
 "bias" in the report) is free, initialised U(-1, 1); mu is the shared ``bias``
 weight. The effective decay rate is 1/tau_i + f_i.
 
-sigma is Hasani et al.'s sigmoid by default (kind "ltc"): f_i in (0, 1), so the
+sigma is Hasani et al.'s sigmoid by default (kind "ltc_report"): f_i in (0, 1), so the
 decay rate stays positive and x_i is pulled towards f A / (1/tau + f), between 0
 and A_i, for any weights. The report's tanh (kind "ltc_tanh") lets the rate turn
 negative where f_i < -1/tau_i (possible once tau_i > 1), and there x_i grows

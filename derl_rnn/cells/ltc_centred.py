@@ -1,9 +1,9 @@
-"""Centred LTC cell (kind "ltc_centred"): an LTC whose neurons rest at 0 and can swing both ways.
+"""Centred LTC cell (kind "ltc"): an LTC whose neurons rest at 0 and can swing both ways.
 
     dx_i/dt = (e_i - x_i) / tau_i + f_i (A_i - x_i),
     f_i = sigmoid(sum_j W_in_ij I_j + sum_j W_rec_ij x_j + mu_i)
 
-It is the LTC of ``ltc.py`` with a learned resting potential e_i in its leak and
+It is the report's LTC of ``ltc.py`` with a learned resting potential e_i in its leak and
 another initialisation:
 
 - e_i = -tau_i sigmoid(mu_i) A_i at the start, so a neuron whose synapses sit at

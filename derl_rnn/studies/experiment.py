@@ -37,6 +37,8 @@ TINY_PPO: dict[str, Any] = dict(
 )
 CONVERGED_LENGTH = 950.0  # the mean episode length (of 1000 at most) that counts as solved
 IQM_COLUMNS = ("IQM steps to 950 [95% CI]", "IQM final mean length [95% CI]")
+# the two LTCs that figs. 13 and 14 compare: the package's (centred, GRU critic) and the report's
+LTCS = {"ltc": "LTC", "ltc_report": "report's LTC"}
 
 
 def parser(doc: str, seeds: bool = True) -> argparse.ArgumentParser:
@@ -64,6 +66,13 @@ def names(allowed: Iterable[str]) -> Callable[[str], list[str]]:
         return given
 
     return parse
+
+
+def add_ltcs_flag(p: argparse.ArgumentParser) -> None:
+    """``--ltcs``: which of ``LTCS`` a figure trains (default both)."""
+    p.add_argument(
+        "--ltcs", type=names(LTCS), default=list(LTCS), help=f"LTC kinds, comma-separated: {', '.join(LTCS)}"
+    )
 
 
 def positive_ints(text: str) -> tuple[int, ...]:
