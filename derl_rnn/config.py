@@ -32,7 +32,7 @@ SOLVERS = ("auto", "euler", "rk4", "semi_implicit", "dopri")
 GRADS = ("bptt", "adjoint")
 REWARDS = ("env", "cartpole-report")
 WIRINGS = ("full", "random", "ncp", "autoncp")  # ncps's (derl_rnn/cells/wiring.py)
-WIRED_KINDS = ("ltc_synaptic", "cfc")  # the cells a wiring applies to
+WIRED_KINDS = ("ltc", "ltc_synaptic", "cfc")  # the cells a wiring applies to
 # the envs derl_rnn.envs.mujoco_batch restates, and from how many envs it steps them faster than SerialEnvs
 MUJOCO_BATCH_ENVS = ("InvertedPendulum-v5", "InvertedDoublePendulum-v5")
 MUJOCO_BATCH_FROM = 16
@@ -40,6 +40,11 @@ MUJOCO_BATCH_FROM = 16
 # whose kinds FORMAT_1_KINDS renames (the report's LTC was "ltc", the centred one "ltc_centred")
 CONFIG_FORMAT = 2
 FORMAT_1_KINDS = {"ltc": "ltc_report", "ltc_centred": "ltc"}
+
+
+def listing(names: tuple[str, ...]) -> str:
+    """'a, b and c'."""
+    return " and ".join(filter(None, (", ".join(names[:-1]), names[-1])))
 
 
 def option(
@@ -233,7 +238,7 @@ class TrainConfig:
     )
     wiring: str = option(
         "",
-        "the wiring (ncps's) of an ltc_synaptic or cfc: full, random, ncp or autoncp ('' = every synapse)",
+        "the wiring (ncps's) of an ltc, ltc_synaptic or cfc: full, random, ncp or autoncp ('' = every synapse)",
         choices=("", *WIRINGS),
     )
     wiring_args: dict = option(
@@ -330,7 +335,7 @@ class TrainConfig:
         if self.reward != "cartpole-report":
             unused["control_penalty"] = f"it applies to --reward cartpole-report, not {self.reward}"
         if not kinds & set(WIRED_KINDS):
-            unused["wiring"] = unused["wiring_args"] = f"it applies to {' and '.join(WIRED_KINDS)}, not to {nets}"
+            unused["wiring"] = unused["wiring_args"] = f"it applies to {listing(WIRED_KINDS)}, not to {nets}"
         elif not self.wiring:
             unused["wiring_args"] = "it applies to a --wiring"
         return unused

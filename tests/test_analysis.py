@@ -141,13 +141,15 @@ def test_a_wired_cfc_is_drawn_by_its_groups(tmp_path):
     assert open(cell_drawing.draw_cell(agent, str(tmp_path / "cell.png")), "rb").read(4) == PNG
 
 
-def test_a_wired_synaptic_ltc_is_drawn_by_its_groups(tmp_path):
-    flags = ("--policy", "ltc_synaptic", "--solver", "semi_implicit", "--units", "8", "--critic", "mlp")
+@pytest.mark.parametrize("kind", ["ltc_synaptic", "ltc"])
+def test_a_wired_ltc_is_drawn_by_its_groups(kind, tmp_path):
+    flags = ("--policy", kind, "--units", "8", "--critic", "mlp")
     wiring = ("--wiring", "autoncp", "--wiring-args", '{"output_size": 1, "seed": 5}')
     agent = Agent.load(saved_run(tmp_path / "run", *flags, *wiring))
     w = cell_drawing.cell_weights(agent)
     assert sorted(w["groups"]) == ["command", "inter", "motor"] and list(w["groups"]["motor"]) == [0]
     cell = agent.policy.actor.cell
-    assert np.array_equal(w["w_rec"] == 0, cell.masks[""] == 0)  # only the wiring's synapses
+    mask = cell.masks["" if kind == "ltc_synaptic" else "w_rec"]
+    assert np.array_equal(w["w_rec"] == 0, mask == 0)  # only the wiring's synapses
     assert not w["w_out"][1:].any() and (w["tau"] > 0).all()  # the motor neuron alone drives the action
     assert open(cell_drawing.draw_cell(agent, str(tmp_path / "cell.png")), "rb").read(4) == PNG

@@ -290,3 +290,32 @@ def test_centred_ltc_rests_at_zero_with_spread_time_constants():
     np.testing.assert_array_equal(np.abs(cell.reversal.numpy()), 2.5)
     tau = cell.tau.numpy()
     assert tau.min() >= 1.0 - 1e-5 and tau.max() <= 10.0 + 1e-4 and tau.max() / tau.min() > 3
+
+
+def test_a_wired_ltc_keeps_to_its_synapses_through_training_and_outputs_its_motor_neurons(tmp_path):
+    """An AutoNCP-wired LTC: W_in and W_rec are 0 where the wiring has no synapse and stay 0 through
+    Adam steps while the others move; its step is the numpy model's with the masked weights, and
+    its outputs are the motor neurons 0 .. 1; the wiring survives a Keras file."""
+    wiring = dict(kind="autoncp", output_size=2, seed=4)
+    keras.utils.set_random_seed(0)
+    cell = make_cell("ltc", 8, wiring=wiring)
+    cell = type(cell).from_config({**cell.get_config(), "dtype": "float64"})
+    cell.build((None, N_IN))
+    masks = cell.masks
+    assert 0 < masks["w_rec"].mean() < 0.6 and 0 < masks["w_in"].mean() < 1 and cell.output_size == 2
+    seq, x0 = data()[0], np.random.default_rng(2).normal(size=(BATCH, 8))
+    out, [state] = cell(seq[:, 0], [x0])
+    w = weights_of(cell)
+    np.testing.assert_allclose(state.numpy(), np_step("ltc", w, x0, seq[:, 0], "rk4", 6), rtol=1e-10, atol=1e-12)
+    np.testing.assert_array_equal(out.numpy(), state.numpy()[:, :2])
+    rnn = keras.layers.RNN(cell, return_sequences=True, dtype=cell.dtype_policy)
+    before = {name: getattr(cell, name).numpy() for name in masks}
+    opt = keras.optimizers.Adam(learning_rate=0.05)
+    for _ in range(3):
+        with tf.GradientTape() as tape:
+            loss = tf.reduce_sum(tf.sin(3 * rnn(seq)))
+        opt.apply(tape.gradient(loss, cell.trainable_variables), cell.trainable_variables)
+    for name, mask in masks.items():
+        value = getattr(cell, name).numpy()
+        assert np.all(value[mask == 0] == 0) and np.abs(value - before[name])[mask == 1].max() > 1e-3, name
+    assert_keras_file_round_trip(cell, seq, tmp_path)

@@ -20,7 +20,10 @@ TINY = {
         ["episode_length.png"],
         {name: ["LTC 16", "MLP 2x64"] for name in ("failures.csv", "summary.csv")},
     ),
-    "portraits": ([f"figures/ltc_report5-s0_{kind}.png" for kind in ("portraits", "responses", "activations", "cell")], {}),
+    "portraits": (
+        [f"figures/ltc_report5-s0_{kind}.png" for kind in ("portraits", "responses", "activations", "cell")],
+        {},
+    ),
     "every_cell": (
         ["cartpole.png", "masked.png"] + (["profile.png"] if stats.available() else []),
         {"every_cell.csv": ["cartpole", "masked"]},

@@ -30,6 +30,7 @@ CASES = {
     "ctrnn-euler-adjoint": ["--policy", "ctrnn", "--solver", "euler", "--grad", "adjoint"],
     "gru-discrete": ["--policy", "gru", "--env", "CartPole-v1", "--norm-obs", "false"],
     "cfc-autoncp": ["--policy", "cfc", "--units", "8", "--wiring", "autoncp", "--wiring-args", '{"output_size": 1}'],
+    "ltc-autoncp": ["--policy", "ltc", "--units", "8", "--wiring", "autoncp", "--wiring-args", '{"output_size": 1}'],
     "ltc_synaptic-autoncp": [
         *("--policy", "ltc_synaptic", "--solver", "semi_implicit", "--critic", "mlp"),
         *("--wiring", "autoncp", "--wiring-args", '{"output_size": 2, "seed": 3}'),

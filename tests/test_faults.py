@@ -430,7 +430,7 @@ BAD_RUNS = [
     (["--mask-obs", "7"], "index 7"),
     (["--reward", "bogus"], "'bogus'"),
     (["--critic", "none"], "--critic none"),
-    (["--wiring", "autoncp"], "--wiring has no effect here: it applies to ltc_synaptic and cfc"),
+    (["--wiring", "autoncp"], "--wiring has no effect here: it applies to ltc, ltc_synaptic and cfc"),
     (["--policy", "ltc_synaptic", "--wiring", "ncps"], "'ncps'"),
     (["--policy", "ltc_synaptic", "--wiring", "autoncp", "--wiring-args", '{{"outputs": 1}}'], "do not fit --wiring"),
     (["--run-name", "../escape"], "--run-name must be a plain folder name"),

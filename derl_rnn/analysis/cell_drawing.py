@@ -51,15 +51,16 @@ def cell_weights(agent: Agent) -> dict[str, np.ndarray]:
         return _wired_cfc_weights(agent, cell)
     if cell is None or not hasattr(cell, "tau"):
         raise ValueError(
-            "the cell drawing needs a cell with time constants (ltc or ctrnn) or a wiring (ltc_synaptic, cfc); "
+            "the cell drawing needs a cell with time constants (an ltc or the ctrnn) or a wiring (cfc); "
             f"policy {agent.cfg.policy!r} has neither"
         )
+    wiring = getattr(cell, "wiring", None)  # a wired LTC: W_in and W_rec already hold 0 where it has no synapse
     return {
         "w_in": cell.w_in.numpy(),
         "w_rec": cell.w_rec.numpy(),
-        "w_out": agent.policy.pi_head.kernel.numpy(),
+        "w_out": _motor_out(agent, cell.units),
         "tau": cell.tau.numpy(),
-        "groups": {},
+        "groups": {} if wiring is None else make_wiring(cell.units, cell.w_in.shape[0], **wiring).groups,
     }
 
 

@@ -35,7 +35,7 @@ from derl_rnn.cells.ltc_centred import CentredLTCCell
 from derl_rnn.cells.ltc_synaptic import SynapticLTCCell
 from derl_rnn.cells.node import NeuralODECell, RNNODECell
 from derl_rnn.cells.wiring import check_arguments
-from derl_rnn.config import CELL_KINDS, WIRED_KINDS, OdeOptions
+from derl_rnn.config import CELL_KINDS, WIRED_KINDS, OdeOptions, listing
 from derl_rnn.config import ODE_CELLS as ODE_CELL_KINDS
 
 ODE_CELLS = {
@@ -76,12 +76,12 @@ def make_cell(
     """Build the cell called ``kind`` with ``ode`` (default ``OdeOptions()``) and ``overrides`` of its
     fields; the options only matter to ODE cells (cfc takes dt), but are checked for every kind.
     ``name`` (Keras's layer name) makes its variables' paths, which checkpoints key on, stable.
-    ``wiring`` (``cells.wiring.make_wiring``'s arguments) wires a synaptic LTC or a CfC."""
+    ``wiring`` (``cells.wiring.make_wiring``'s arguments) wires an LTC, a synaptic LTC or a CfC."""
     options = dataclasses.replace(ode or OdeOptions(), **overrides)
     wired = {}
     if wiring is not None:
         if kind not in WIRED_KINDS:
-            raise ValueError(f"--wiring wires {' and '.join(WIRED_KINDS)}, not {kind!r}")
+            raise ValueError(f"--wiring wires {listing(WIRED_KINDS)}, not {kind!r}")
         try:
             check_arguments(units, **wiring)
         except TypeError as e:  # an argument the wiring does not take

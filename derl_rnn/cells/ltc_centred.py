@@ -18,16 +18,23 @@ another initialisation:
 
 The decay rate 1/tau_i + f_i stays positive for any weights, as the LTC's.
 Semi-implicit step: x <- (x + h (f A + e / tau)) / (1 + h (1/tau + f)).
+
+A ``wiring`` (``cells/wiring.py``'s arguments, as for the synaptic LTC) keeps W_in and W_rec to
+its synapses (the absent ones start at 0 and get no gradient) and makes the motor neurons
+0 .. motor-1 the cell's outputs. Its polarities do not apply: this LTC has one reversal
+potential per neuron, not one per synapse, and its weights take either sign.
 The README's results say what each of these changes did on the masked cart-pole.
 """
 
 import math
 
 import keras
+import numpy as np
 import tensorflow as tf
 
 from derl_rnn.cells.ltc import LTCCell
 from derl_rnn.cells.ode import Params
+from derl_rnn.cells.wiring import make_wiring, motor_count
 
 
 def _softplus_inverse(y: tf.Tensor) -> tf.Tensor:
@@ -38,8 +45,12 @@ def _softplus_inverse(y: tf.Tensor) -> tf.Tensor:
 class CentredLTCCell(LTCCell):
     """LTC with a resting potential per neuron, initialised so that the state starts centred."""
 
-    def __init__(self, units: int, reversal: float = 2.5, tau_range: tuple = (1.0, 10.0), **kwargs) -> None:
+    def __init__(
+        self, units: int, reversal: float = 2.5, tau_range: tuple = (1.0, 10.0), wiring: dict | None = None, **kwargs
+    ) -> None:
         super().__init__(units, **kwargs)
+        self.wiring, self.masks = None if wiring is None else dict(wiring), None
+        self.output_size = self.units if wiring is None else motor_count(self.units, **self.wiring)
         if self.activation != "sigmoid":
             raise ValueError("the centred LTC uses the sigmoid synapse")
         low, high = (float(t) for t in tau_range)
@@ -48,7 +59,12 @@ class CentredLTCCell(LTCCell):
         self.reversal_magnitude, self.tau_range = float(reversal), (low, high)
 
     def get_config(self) -> dict:
-        return {**super().get_config(), "reversal": self.reversal_magnitude, "tau_range": self.tau_range}
+        return {
+            **super().get_config(),
+            "reversal": self.reversal_magnitude,
+            "tau_range": self.tau_range,
+            "wiring": self.wiring,
+        }
 
     def build(self, input_shape) -> None:
         super().build(input_shape)
@@ -58,9 +74,28 @@ class CentredLTCCell(LTCCell):
         self.reversal.assign(self.reversal_magnitude * tf.sign(keras.random.uniform((self.units,), -1.0, 1.0)))
         self.rest = self.add_weight(shape=(self.units,), initializer="zeros", name="rest")
         self.rest.assign(-self.tau * tf.sigmoid(self.bias) * self.reversal)
+        if self.wiring is not None:
+            wired = make_wiring(self.units, int(input_shape[-1]), **self.wiring)
+            self.masks = {"w_in": np.abs(wired.sensory), "w_rec": np.abs(wired.adjacency)}
+            self.masks = {name: mask.astype(self.variable_dtype) for name, mask in self.masks.items()}
+            for name, mask in self.masks.items():
+                getattr(self, name).assign(getattr(self, name) * mask)
+
+    def _wired(self, name: str) -> tf.Tensor:
+        """W_in or W_rec as the wiring allows it (the mask in the product, so absent synapses get no gradient)."""
+        value = tf.convert_to_tensor(getattr(self, name))
+        return value if self.masks is None else value * self.masks[name]
+
+    def drive(self, inputs: tf.Tensor) -> tf.Tensor:
+        return tf.matmul(inputs, self._wired("w_in")) + self.bias
 
     def flow_params(self) -> list:
-        return super().flow_params() + [self.rest / self.tau]  # e / tau, once per env step
+        _, *ltc = super().flow_params()
+        return [self._wired("w_rec"), *ltc, self.rest / self.tau]  # e / tau, once per env step
+
+    def call(self, inputs, states):
+        x, new_states = super().call(inputs, states)
+        return x[:, : self.output_size], new_states  # the motor neurons (all of them unwired)
 
     def dynamics(self, x: tf.Tensor, u: tf.Tensor, params: Params) -> tf.Tensor:
         *ltc, rest_rate = params
