@@ -7,7 +7,8 @@ dimension (InvertedPendulum-v5 has one), read out by the policy head's affine ma
 Gaussian mean. Beside it, at the same size and settings: the fully connected synaptic LTC (ncps's
 ``FullyConnected(19, output_dim=1)``: every synapse, one motor neuron), a GRU of 19 units, and
 the same AutoNCP wiring of CfC neurons (``--policy cfc --wiring autoncp``, ncps's WiredCfCCell) and
-its fully connected twin (``--wiring full``: one layer, every synapse, one motor neuron).
+its fully connected twin (``--wiring full``: one layer, every synapse, one motor neuron), and of the
+package's LTC (``--policy ltc --wiring autoncp``: its weights kept to the synapses, no polarities).
 Every actor has the same critic: an MLP of 2x19 on the cart-pole, a GRU of 19 units on the masked
 cart-pole (an MLP critic sees no velocities there; in the pilot it left the AutoNCP at a best mean length
 of 466 and 306 at 250k). The LTCs integrate with the fused semi-implicit step (6 unfolds); RK4 overflows on this
@@ -24,7 +25,7 @@ and the final mean length per seed, the median steps/s, and the IQMs across seed
 bootstrap intervals (with the ``stats`` extra).
 
     python experiments/wired_ncp.py [--quick | --tiny] [--workers N] [--seeds N]
-        [--policies autoncp,full,gru,autoncp_cfc,full_cfc] [--tasks cartpole,masked]
+        [--policies autoncp,full,gru,autoncp_cfc,full_cfc,autoncp_ltc] [--tasks cartpole,masked]
 """
 
 import argparse
@@ -69,6 +70,10 @@ POLICIES = {  # name -> (label, PPOConfig fields)
         {"policy": "cfc", "wiring": "autoncp", "wiring_args": {"output_size": ACTIONS, "sparsity_level": 0.5}},
     ),
     "full_cfc": (f"full CfC {NEURONS}", {"policy": "cfc", "wiring": "full", "wiring_args": {"output_dim": ACTIONS}}),
+    "autoncp_ltc": (  # the same wiring of the package's LTC (per-neuron, centred; rk4 x6)
+        f"AutoNCP LTC {NEURONS}",
+        {"policy": "ltc", "wiring": "autoncp", "wiring_args": {"output_size": ACTIONS, "sparsity_level": 0.5}},
+    ),
 }
 TASKS = {  # name -> (title, PPOConfig fields, full budget, default seeds)
     "cartpole": ("InvertedPendulum-v5", {"seq_len": 1, "critic": "mlp"}, 150_000, 5),
