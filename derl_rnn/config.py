@@ -262,6 +262,11 @@ class TrainConfig:
     def __post_init__(self) -> None:
         if isinstance(self.mujoco_batch, bool):  # configs from before "auto" hold a boolean
             object.__setattr__(self, "mujoco_batch", str(self.mujoco_batch).lower())
+        for name in ("policy", "critic"):  # a name that format 1 used, typed from habit or an old note
+            if getattr(self, name) == "ltc_centred":
+                raise ValueError(
+                    f"--{name} ltc_centred is now called ltc; with PPO an ltc's critic is a GRU unless --critic same"
+                )
         defaults = {**self.POLICY_DEFAULTS["*"], **self.POLICY_DEFAULTS.get(self.policy, {})}
         for name, value in defaults.items():
             if getattr(self, name) is None:

@@ -44,7 +44,7 @@ def test_ltc_is_the_centred_ltc_with_a_gru_critic_and_format_1_names_the_old_kin
     assert from_dict({"format": 1, "policy": "gru", "critic": "ltc"}).critic == "ltc_report"
     with pytest.raises(ValueError, match="format 3 is unknown"):
         from_dict({"format": 3})
-    with pytest.raises(ValueError, match="--policy 'ltc_centred' is unknown"):
+    with pytest.raises(ValueError, match="--policy ltc_centred is now called ltc"):
         PPOConfig(policy="ltc_centred")
 
 
