@@ -262,10 +262,12 @@ class TrainConfig:
     def __post_init__(self) -> None:
         if isinstance(self.mujoco_batch, bool):  # configs from before "auto" hold a boolean
             object.__setattr__(self, "mujoco_batch", str(self.mujoco_batch).lower())
-        for name in ("policy", "critic"):  # a name that format 1 used, typed from habit or an old note
-            if getattr(self, name) == "ltc_centred":
+        for name in ("policy", "critic"):  # a name only format 1 had, typed from habit or an old note
+            old = getattr(self, name)
+            if old in FORMAT_1_KINDS and old not in POLICY_KINDS:
                 raise ValueError(
-                    f"--{name} ltc_centred is now called ltc; with PPO an ltc's critic is a GRU unless --critic same"
+                    f"--{name} {old} is now called {FORMAT_1_KINDS[old]}; "
+                    "with PPO an ltc's critic is a GRU unless --critic same"
                 )
         defaults = {**self.POLICY_DEFAULTS["*"], **self.POLICY_DEFAULTS.get(self.policy, {})}
         for name, value in defaults.items():

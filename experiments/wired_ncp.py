@@ -11,8 +11,8 @@ its fully connected twin (``--wiring full``: one layer, every synapse, one motor
 package's LTC (``--policy ltc --wiring autoncp``: its weights kept to the synapses, no polarities).
 Every actor has the same critic: an MLP of 2x19 on the cart-pole, a GRU of 19 units on the masked
 cart-pole (an MLP critic sees no velocities there; in the pilot it left the AutoNCP at a best mean length
-of 466 and 306 at 250k). The LTCs integrate with the fused semi-implicit step (6 unfolds); RK4 overflows on this
-stiff cell at larger sizes.
+of 466 and 306 at 250k). The synaptic LTCs integrate with the fused semi-implicit step (6 unfolds); RK4
+overflows on this stiff cell at larger sizes.
 
 Two tasks, both InvertedPendulum-v5 with the report's reward and PPO settings (the preset
 ``cartpole-report``) but lr 1e-3 (the package's default for the ODE cells; the report's 2e-4 left

@@ -76,8 +76,8 @@ class CentredLTCCell(LTCCell):
         self.rest.assign(-self.tau * tf.sigmoid(self.bias) * self.reversal)
         if self.wiring is not None:
             wired = make_wiring(self.units, int(input_shape[-1]), **self.wiring)
-            self.masks = {"w_in": np.abs(wired.sensory), "w_rec": np.abs(wired.adjacency)}
-            self.masks = {name: mask.astype(self.variable_dtype) for name, mask in self.masks.items()}
+            masks = {"w_in": wired.sensory, "w_rec": wired.adjacency}
+            self.masks = {name: np.abs(mask).astype(self.variable_dtype) for name, mask in masks.items()}
             for name, mask in self.masks.items():
                 getattr(self, name).assign(getattr(self, name) * mask)
 
