@@ -36,10 +36,12 @@ WIRED_KINDS = ("ltc", "ltc_synaptic", "cfc")  # the cells a wiring applies to
 # the envs derl_rnn.envs.mujoco_batch restates, and from how many envs it steps them faster than SerialEnvs
 MUJOCO_BATCH_ENVS = ("InvertedPendulum-v5", "InvertedDoublePendulum-v5")
 MUJOCO_BATCH_FROM = 16
-# config.json's format: 2 since "ltc" names the centred LTC; a file without the field is format 1,
-# whose kinds FORMAT_1_KINDS renames (the report's LTC was "ltc", the centred one "ltc_centred")
-CONFIG_FORMAT = 2
+# config.json's format: 2 since "ltc" names the centred LTC, 3 since --solver auto steps it
+# semi-implicitly at 3 unfolds; a file without the field is format 1, whose kinds FORMAT_1_KINDS
+# renames (the report's LTC was "ltc", the centred one "ltc_centred"); before 3 ltc's auto was rk4
+CONFIG_FORMAT = 3
 FORMAT_1_KINDS = {"ltc": "ltc_report", "ltc_centred": "ltc"}
+DEFAULT_UNFOLDS = 6
 
 
 def listing(names: tuple[str, ...]) -> str:
@@ -83,6 +85,8 @@ def _check(obj: Any) -> None:
     """Types and bounds of every field of a config dataclass, from its metadata."""
     for f in dataclasses.fields(obj):
         value, meta, name = getattr(obj, f.name), f.metadata, flag_name(f)
+        if value is None and f.default is None:  # left to the cell (OdeOptions.unfolds)
+            continue
         kind = meta.get("kind", type(f.default))
         if kind is dict:
             if not isinstance(value, dict) or not all(isinstance(k, str) for k in value):
@@ -140,10 +144,16 @@ class OdeOptions:
     solver: str = option(
         "auto",
         "ODE solver: fixed-step euler/rk4, the LTC's fused semi_implicit, or adaptive dopri; "
-        "auto: semi_implicit for ltc_synaptic (rk4 with --grad adjoint), rk4 for the other cells",
+        "auto: semi_implicit for ltc and ltc_synaptic (rk4 with --grad adjoint), rk4 for the other cells",
         choices=SOLVERS,
     )
-    unfolds: int = option(6, "solver sub-steps per env step (dopri: sets its first step, dt/unfolds)", low=1)
+    unfolds: int | None = option(
+        None,
+        f"solver sub-steps per env step (dopri: sets its first step, dt/unfolds); default {DEFAULT_UNFOLDS}, "
+        "3 for ltc's auto solver",
+        low=1,
+        kind=int,
+    )
     grad: str = option(
         "bptt", "gradient through the solver: bptt (autodiff) or adjoint (constant memory)", choices=GRADS
     )
@@ -363,11 +373,12 @@ class PPOConfig(TrainConfig):
 
     alg: ClassVar[str] = "ppo"
     # the report's 16 neurons; the ODE cells learn faster at 1e-3 than at 3e-4; the LTC holds what it
-    # learns with a GRU critic (experiments/README.md, "An LTC that remembers and holds")
+    # learns with a GRU critic (experiments/README.md, "An LTC that remembers and holds"), and at its
+    # fused step it holds at 5e-4, not at 1e-3 ("The LTC's solver for speed")
     POLICY_DEFAULTS: ClassVar[dict[str, dict[str, Any]]] = {
         "*": {"units": 64, "lr": 3e-4, "critic": "same"},
         **{kind: {"units": 16, "lr": 1e-3} for kind in ODE_CELLS},
-        "ltc": {"units": 16, "lr": 1e-3, "critic": "gru"},
+        "ltc": {"units": 16, "lr": 5e-4, "critic": "gru"},
     }
 
     norm_reward: bool = option(True, "divide rewards by the running std of the discounted return")
@@ -428,11 +439,11 @@ def from_dict(values: dict[str, Any], source: str = "config") -> TrainConfig:
     """A config from ``to_dict``'s form or from the flat form (ODE options beside the other fields,
     as presets and flat ``config.json`` files hold them); fields it lacks take their defaults, so a
     run folder whose config predates a field still resumes. A ``format`` below ``CONFIG_FORMAT``
-    (``run_folder.read_config`` says 1 for a file without one) has its cell kinds renamed, so an old
-    run loads with the equations it was trained with."""
+    (``run_folder.read_config`` says 1 for a file without one) has its cell kinds renamed and the
+    solver its ltc's auto meant, so an old run loads with the equations it was trained with."""
     values = dict(values)
     fmt = values.pop("format", CONFIG_FORMAT)
-    if fmt not in (1, CONFIG_FORMAT):
+    if fmt not in range(1, CONFIG_FORMAT + 1):
         raise ValueError(f"{source}: format {fmt!r} is unknown; this derl_rnn reads 1 to {CONFIG_FORMAT}")
     if fmt == 1:
         for name in ("policy", "critic"):
@@ -451,6 +462,11 @@ def from_dict(values: dict[str, Any], source: str = "config") -> TrainConfig:
         for name in (f.name, "cell_dt") if f.name == "dt" else (f.name,):
             if name in values:
                 ode[f.name] = values.pop(name)
+    kinds = {values.get("policy"), values.get("critic")}
+    if fmt < 3 and ode.get("solver", "auto") == "auto" and "ltc" in kinds:
+        if "ltc_synaptic" in kinds:  # auto meant semi_implicit for one cell, rk4 for the other
+            raise ValueError(f"{source}: an ltc with an ltc_synaptic at --solver auto is not loadable since format 3")
+        ode["solver"] = "rk4"  # what auto meant for the ltc then
     unknown = sorted(set(values) - {f.name for f in dataclasses.fields(cls)})
     unknown += sorted(set(ode) - {f.name for f in dataclasses.fields(OdeOptions)})
     if unknown:

@@ -8,7 +8,9 @@ too. Each row's raw rate is its simulator stepped with random actions in this pr
 rates of that (policy, envs, ``--workers`` entry) are measured right after it, so the ratios
 rollout/raw and training/raw are what to compare across machines. "serial/s" is the raw rate
 of the runner's own in-process stepper (``envs.serial.SerialEnvs``), which skips the vector env's
-info dicts and copies. Each figure is the median
+info dicts and copies. "bound/mj" is the most training/mj could be with this update: the
+training rate if the rollout cost MuJoCo's own time and nothing more, 1 / (1 + update s x mujoco/s
+/ 2048); a synchronous PPO at these settings cannot pass it. Each figure is the median
 over ``--repeats`` timings, after a first update whose time (mostly compiling) is printed on
 its own.
 
@@ -41,6 +43,7 @@ from derl_rnn.envs.spec import EnvSpec  # noqa: E402
 from derl_rnn.trainer import Trainer  # noqa: E402
 
 STEPPERS = ("gymnasium", "serial", "mujoco")  # SyncVectorEnv, SerialEnvs, MujocoBatchEnvs
+ROLLOUT = 2048  # env steps per rollout, as the default PPO settings
 
 
 def raw_rate(env: str, num_envs: int, repeats: int, stepper: str = "gymnasium") -> float:
@@ -74,7 +77,7 @@ def raw_rate(env: str, num_envs: int, repeats: int, stepper: str = "gymnasium") 
 
 def measure(policy: str, num_envs: int, setup: str, env: str, repeats: int, extra: list[str]) -> dict[str, float]:
     """``setup``: a number of env workers, envpool, or mujoco (the MuJoCo batch)."""
-    steps_per_env = 2048 // num_envs  # same 2048-step rollout as the default PPO settings
+    steps_per_env = ROLLOUT // num_envs  # same 2048-step rollout as the default PPO settings
     flag = {"envpool": ["--envpool", "true"], "mujoco": ["--mujoco-batch", "true"]}
     where = flag.get(setup, ["--env-workers", setup, "--mujoco-batch", "false"])
     total = ["--total-steps", str(steps_per_env * num_envs * 1000)]  # a multiple of the envs, any size of them
@@ -135,7 +138,7 @@ def main() -> None:
     print(
         f"{'policy':8}{'envs':>5}{'workers':>8}{'mujoco/s':>10}{'raw/s':>10}{'serial/s':>10}{'rollout/s':>11}"
         f"{'train/s':>10}{'raw/mj':>8}{'rollout/mj':>11}{'train/mj':>10}{'rollout/raw':>13}{'train/raw':>11}"
-        f"{'first update s':>16}{'rollout s':>11}{'update s':>10}"
+        f"{'first update s':>16}{'rollout s':>11}{'update s':>10}{'bound/mj':>10}"
     )
     for policy in a.policies.split(","):
         for n in map(int, a.envs.split(",")):
@@ -150,7 +153,7 @@ def main() -> None:
                     f"{policy:8}{n:>5}{workers:>8}{mj:>10,.0f}{raw:>10,.0f}{serial:>10,.0f}{r['rollout']:>11,.0f}"
                     f"{r['train']:>10,.0f}{raw / mj:>8.2f}{r['rollout'] / mj:>11.2f}{r['train'] / mj:>10.2f}"
                     f"{r['rollout'] / raw:>13.2f}{r['train'] / raw:>11.2f}{r['first']:>16.1f}"
-                    f"{r['rollout_s']:>11.3f}{r['update_s']:>10.3f}",
+                    f"{r['rollout_s']:>11.3f}{r['update_s']:>10.3f}{1 / (1 + r['update_s'] * mj / ROLLOUT):>10.2f}",
                     flush=True,
                 )
 

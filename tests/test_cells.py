@@ -112,7 +112,7 @@ def test_forward_matches_numpy(kind, solver):
 
 def test_rk4_is_fourth_order():
     """Halving the rk4 step cuts the error about 16 times (once h is small: 1/8 .. 1/32)."""
-    cell = build_cell("ltc")
+    cell = build_cell("ltc", solver="rk4")
     seq, x0 = data(state_scale=0.0)
     w, inputs = weights_of(cell), seq[:, 0]
     exact = np_step("ltc", w, x0, inputs, "rk4", 4096)
@@ -306,7 +306,8 @@ def test_a_wired_ltc_keeps_to_its_synapses_through_training_and_outputs_its_moto
     seq, x0 = data()[0], np.random.default_rng(2).normal(size=(BATCH, 8))
     out, [state] = cell(seq[:, 0], [x0])
     w = weights_of(cell)
-    np.testing.assert_allclose(state.numpy(), np_step("ltc", w, x0, seq[:, 0], "rk4", 6), rtol=1e-10, atol=1e-12)
+    expected = np_step("ltc", w, x0, seq[:, 0], "semi_implicit", 3)  # the ltc's auto solver
+    np.testing.assert_allclose(state.numpy(), expected, rtol=1e-10, atol=1e-12)
     np.testing.assert_array_equal(out.numpy(), state.numpy()[:, :2])
     rnn = keras.layers.RNN(cell, return_sequences=True, dtype=cell.dtype_policy)
     before = {name: getattr(cell, name).numpy() for name in masks}

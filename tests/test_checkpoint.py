@@ -95,7 +95,7 @@ def test_a_checkpoint_from_a_newer_format_is_refused(tmp_path):
 
 def test_a_run_folder_from_before_ltc_named_the_centred_ltc_loads_what_it_trained(tmp_path):
     """A config.json of format 1 (no format field) named the report's LTC "ltc" and the centred one
-    "ltc_centred": each loads as the cell it was trained as, with its weights, and says so."""
+    "ltc_centred": each loads as the cell it was trained as, with its weights and its solver, and says so."""
     for old, new, cell in (("ltc", "ltc_report", LTCCell), ("ltc_centred", "ltc", CentredLTCCell)):
         folder = tmp_path / old
         source = trainer(*TINY, "--policy", new, "--critic", "same", run_dir=str(folder))
@@ -108,6 +108,7 @@ def test_a_run_folder_from_before_ltc_named_the_centred_ltc_loads_what_it_traine
         (folder / run_folder.CONFIG).write_text(json.dumps({**values, "policy": old, "critic": "same"}))
         policy, _, cfg = load_policy(str(folder))
         assert cfg.actor_critic == (new, new) and type(policy.actor.cell) is cell
+        assert (policy.actor.cell.options.solver, policy.actor.cell.options.unfolds) == ("rk4", 6)  # auto then
         for a, b in zip(source.policy.weights, policy.weights):
             np.testing.assert_array_equal(a.numpy(), b.numpy())
 

@@ -25,6 +25,8 @@ def test_boolean_flags_parse_false_as_false():
 
 def test_ode_cells_get_their_own_ppo_defaults_unless_given():
     cfg = parse(["--policy", "ltc"])[0]
+    assert (cfg.units, cfg.lr) == (16, 5e-4)
+    cfg = parse(["--policy", "ctrnn"])[0]
     assert (cfg.units, cfg.lr) == (16, 1e-3)
     cfg = parse(["--policy", "ltc", "--lr", "0.0002", "--units", "5"])[0]
     assert (cfg.units, cfg.lr) == (5, 2e-4)
@@ -42,10 +44,23 @@ def test_ltc_is_the_centred_ltc_with_a_gru_critic_and_format_1_names_the_old_kin
     assert from_dict({"format": 1, "policy": "ltc", "critic": "same"}).actor_critic == ("ltc_report", "ltc_report")
     assert from_dict({"format": 1, "policy": "ltc_centred", "critic": "gru"}).actor_critic == ("ltc", "gru")
     assert from_dict({"format": 1, "policy": "gru", "critic": "ltc"}).critic == "ltc_report"
-    with pytest.raises(ValueError, match="format 3 is unknown"):
-        from_dict({"format": 3})
+    with pytest.raises(ValueError, match="format 4 is unknown"):
+        from_dict({"format": 4})
     with pytest.raises(ValueError, match="--policy ltc_centred is now called ltc"):
         PPOConfig(policy="ltc_centred")
+
+
+def test_a_config_of_format_1_or_2_whose_ltc_ran_at_the_auto_solver_loads_at_rk4():
+    """Before format 3, --solver auto meant rk4 for the ltc (now semi_implicit x 3, test_cells.py)."""
+    for fmt in (1, 2):
+        old = from_dict({"format": fmt, "policy": "ltc_centred" if fmt == 1 else "ltc", "ode": {"unfolds": 6}})
+        assert (old.policy, old.ode.solver, old.ode.unfolds) == ("ltc", "rk4", 6)
+    assert from_dict({"format": 2, "policy": "gru", "critic": "ltc"}).ode.solver == "rk4"
+    assert from_dict({"format": 2, "policy": "ltc", "ode": {"solver": "euler"}}).ode.solver == "euler"
+    assert from_dict({"format": 2, "policy": "ltc_report"}).ode.solver == "auto"
+    assert from_dict({"policy": "ltc"}).ode == PPOConfig().ode  # the current format: auto, unfolds left to the cell
+    with pytest.raises(ValueError, match="not loadable since format 3"):
+        from_dict({"format": 2, "policy": "ltc_synaptic", "critic": "ltc"})
 
 
 def test_the_python_config_equals_the_command_lines():
@@ -69,7 +84,7 @@ def test_a_flat_config_json_still_loads():
         "lr": 2e-4,
     }
     cfg = from_dict(old)
-    assert (cfg.units, cfg.ode.solver, cfg.ode.dt, cfg.ode.unfolds, cfg.epochs) == (5, "euler", 0.5, 6, 10)
+    assert (cfg.units, cfg.ode.solver, cfg.ode.dt, cfg.ode.unfolds, cfg.epochs) == (5, "euler", 0.5, None, 10)
     with pytest.raises(ValueError, match="unknown setting 'bogus'"):
         from_dict({**old, "bogus": 1})
 

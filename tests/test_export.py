@@ -26,7 +26,7 @@ CASES = {
     "lstm-masked": ["--policy", "lstm", "--mask-obs", "1,3"],
     "cfc": ["--policy", "cfc"],
     **{kind: ["--policy", kind] for kind in ODE_CELLS},
-    "ltc-semi_implicit": ["--policy", "ltc", "--solver", "semi_implicit"],
+    "ltc-rk4": ["--policy", "ltc", "--solver", "rk4"],
     "ctrnn-euler-adjoint": ["--policy", "ctrnn", "--solver", "euler", "--grad", "adjoint"],
     "gru-discrete": ["--policy", "gru", "--env", "CartPole-v1", "--norm-obs", "false"],
     "cfc-autoncp": ["--policy", "cfc", "--units", "8", "--wiring", "autoncp", "--wiring-args", '{"output_size": 1}'],

@@ -251,19 +251,24 @@ def test_policy_builds_from_the_command_line():
 
 
 @pytest.mark.parametrize(
-    "kind, options, solver",
+    "kind, options, solver, unfolds",
     [
-        ("ltc_synaptic", {}, "semi_implicit"),  # ncps's step: rk4 overflows from about 16 units
-        ("ltc_synaptic", {"grad": "adjoint"}, "rk4"),  # the fused step has no continuous adjoint
-        ("ltc_synaptic", {"solver": "rk4"}, "rk4"),
-        ("ltc", {}, "rk4"),
-        ("ctrnn", {"grad": "adjoint"}, "rk4"),
+        ("ltc_synaptic", {}, "semi_implicit", 6),  # ncps's step: rk4 overflows from about 16 units
+        ("ltc_synaptic", {"grad": "adjoint"}, "rk4", 6),  # the fused step has no continuous adjoint
+        ("ltc_synaptic", {"solver": "rk4"}, "rk4", 6),
+        ("ltc", {}, "semi_implicit", 3),  # --unfolds left out: the ltc's auto solver takes 3
+        ("ltc", {"unfolds": 5}, "semi_implicit", 5),
+        ("ltc", {"solver": "rk4"}, "rk4", 6),
+        ("ltc", {"grad": "adjoint"}, "rk4", 6),
+        ("ltc_report", {}, "rk4", 6),
+        ("ctrnn", {"grad": "adjoint"}, "rk4", 6),
     ],
 )
-def test_solver_auto_is_each_cells_own(kind, options, solver):
+def test_solver_auto_is_each_cells_own(kind, options, solver, unfolds):
     cell = make_cell(kind, UNITS, **options)
-    assert cell.options.solver == solver
-    assert keras.layers.deserialize(keras.layers.serialize(cell)).options.solver == solver
+    assert (cell.options.solver, cell.options.unfolds) == (solver, unfolds)
+    copy = keras.layers.deserialize(keras.layers.serialize(cell))  # an exported cell keeps what it ran
+    assert (copy.options.solver, copy.options.unfolds) == (solver, unfolds)
 
 
 # ---- against ncps.keras's LTC ------------------------------------------------------------------

@@ -17,7 +17,8 @@ another initialisation:
   for several steps.
 
 The decay rate 1/tau_i + f_i stays positive for any weights, as the LTC's.
-Semi-implicit step: x <- (x + h (f A + e / tau)) / (1 + h (1/tau + f)).
+Semi-implicit step: x <- (x + h (f A + e / tau)) / (1 + h (1/tau + f)), the cell's ``--solver auto``
+at 3 sub-steps.
 
 A ``wiring`` (``cells/wiring.py``'s arguments, as for the synaptic LTC) keeps W_in and W_rec to
 its synapses (the absent ones start at 0 and get no gradient) and makes the motor neurons
@@ -44,6 +45,10 @@ def _softplus_inverse(y: tf.Tensor) -> tf.Tensor:
 @keras.saving.register_keras_serializable(package="derl_rnn")
 class CentredLTCCell(LTCCell):
     """LTC with a resting potential per neuron, initialised so that the state starts centred."""
+
+    # the fused step at 3 sub-steps learns as rk4 x 6 does and trains at the GRU's rate
+    # (experiments/README.md, "The LTC's solver for speed")
+    auto_solver, auto_unfolds = "semi_implicit", 3
 
     def __init__(
         self, units: int, reversal: float = 2.5, tau_range: tuple = (1.0, 10.0), wiring: dict | None = None, **kwargs

@@ -41,7 +41,7 @@ import tensorflow as tf
 import tensorflow_probability as tfp
 from keras import ops
 
-from derl_rnn.config import OdeOptions
+from derl_rnn.config import DEFAULT_UNFOLDS, OdeOptions
 
 Params = Sequence[tf.Tensor]
 # f(x, u, params) -> dx/dt; must use only its arguments (no captured weights).
@@ -185,15 +185,19 @@ class OdeCell(keras.layers.Layer):
     """
 
     semi_implicit_step: Step | None = None
-    auto_solver = "rk4"  # what --solver auto means for this cell (with --grad bptt; adjoint: rk4)
+    # what --solver auto and --unfolds left out mean for this cell (with --grad bptt; adjoint: rk4 x 6)
+    auto_solver, auto_unfolds = "rk4", DEFAULT_UNFOLDS
 
     def __init__(self, units: int, **kwargs: Any) -> None:
         """``kwargs``: ``OdeOptions`` fields (solver, unfolds, grad, rtol, atol, dt), the rest for Keras."""
         option_names = {f.name for f in dataclasses.fields(OdeOptions)}
         options = OdeOptions(**{k: kwargs.pop(k) for k in option_names & set(kwargs)})
-        if options.solver == "auto":
-            options = dataclasses.replace(options, solver="rk4" if options.grad == "adjoint" else self.auto_solver)
-        self.options = options
+        solver, unfolds = options.solver, DEFAULT_UNFOLDS
+        if solver == "auto" and options.grad != "adjoint":
+            solver, unfolds = self.auto_solver, self.auto_unfolds
+        elif solver == "auto":
+            solver = "rk4"
+        self.options = dataclasses.replace(options, solver=solver, unfolds=options.unfolds or unfolds)
         super().__init__(**kwargs)
         if isinstance(units, bool) or not isinstance(units, numbers.Integral) or units < 1:
             raise ValueError(f"units must be an int >= 1, got {units!r}")
