@@ -71,6 +71,15 @@ def test_tiny_minigrid_memory_study_writes_its_figure_and_table(tmp_path):
         assert [row[0] for row in csv.reader(f)][1:] == ["GRU 64"]
 
 
+def test_mujoco_rollout_steps_as_mj_step_only_from_its_warm_start():
+    """What experiments/rollout_warmstart.py reports: a C stepper by ``mujoco.rollout`` would need
+    each env's solver warm start to keep gymnasium's numbers."""
+    from experiments.rollout_warmstart import largest_difference
+
+    assert largest_difference("InvertedPendulum-v5", 4, 50, warm_start=True) == 0
+    assert largest_difference("InvertedPendulum-v5", 4, 50, warm_start=False) > 0
+
+
 def test_experiment_bad_flags_exit_2_with_one_line(tmp_path, capsys):
     import experiments.acrobot_gru_reinforce as acrobot
     import experiments.every_cell as every_cell
