@@ -60,7 +60,8 @@ def main(argv: list[str] | None = None) -> int:
     a = p.parse_args(argv)
     for warm_start in (True, False):
         worst = largest_difference(a.env, a.envs, a.steps, warm_start)
-        print(f"{a.env}, {a.envs} envs, {a.steps} steps, warm start {'given' if warm_start else 'left out'}: {worst:.3g}")
+        given = "given" if warm_start else "left out"
+        print(f"{a.env}, {a.envs} envs, {a.steps} steps, warm start {given}: {worst:.3g}")
     return 0
 
 
