@@ -193,10 +193,9 @@ class OdeCell(keras.layers.Layer):
         option_names = {f.name for f in dataclasses.fields(OdeOptions)}
         options = OdeOptions(**{k: kwargs.pop(k) for k in option_names & set(kwargs)})
         solver, unfolds = options.solver, DEFAULT_UNFOLDS
-        if solver == "auto" and options.grad != "adjoint":
-            solver, unfolds = self.auto_solver, self.auto_unfolds
-        elif solver == "auto":
-            solver = "rk4"
+        if solver == "auto":
+            adjoint = options.grad == "adjoint"
+            solver, unfolds = ("rk4", DEFAULT_UNFOLDS) if adjoint else (self.auto_solver, self.auto_unfolds)
         self.options = dataclasses.replace(options, solver=solver, unfolds=options.unfolds or unfolds)
         super().__init__(**kwargs)
         if isinstance(units, bool) or not isinstance(units, numbers.Integral) or units < 1:
