@@ -30,19 +30,22 @@ from derl_rnn.envs.wrappers import report_reward
 
 @dataclasses.dataclass(frozen=True)
 class Task:
-    """What one gymnasium MuJoCo env computes around ``mj_step``, restated for one ``MjData``."""
+    """What one gymnasium MuJoCo env computes around ``mj_step``: the observation of one ``MjData``,
+    and the rewards and terminations of the batch's."""
 
     observe: Callable[[mujoco.MjData], np.ndarray]
-    outcome: Callable[[mujoco.MjData, np.ndarray], tuple[float, bool]]  # -> (reward, terminated)
+    # every env's (reward, terminated) from its data and observation row, as arrays
+    outcome: Callable[[list[mujoco.MjData], np.ndarray], tuple[np.ndarray, np.ndarray]]
     normal_qvel_noise: bool  # the reset's qvel noise: standard normal x scale, else uniform
 
 
 def _pendulum(env: Any) -> Task:
-    """InvertedPendulum-v5: reward 1 while the pole is within 0.2 rad and the state finite."""
+    """InvertedPendulum-v5: reward 1 while the pole is within 0.2 rad and the state finite. Its
+    arithmetic has no rounding, so it is done for the whole batch at once."""
 
-    def outcome(d: mujoco.MjData, obs: np.ndarray) -> tuple[float, bool]:
-        terminated = bool(not np.isfinite(obs).all() or (np.abs(obs[1]) > 0.2))
-        return float(int(not terminated)), terminated
+    def outcome(datas: list[mujoco.MjData], obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        terminated = ~np.isfinite(obs).all(axis=1) | (np.abs(obs[:, 1]) > 0.2)
+        return (~terminated).astype(np.float64), terminated
 
     return Task(lambda d: np.concatenate([d.qpos, d.qvel]), outcome, False)
 
@@ -62,13 +65,18 @@ def _double_pendulum(env: Any) -> Task:
             ]
         )
 
-    def outcome(d: mujoco.MjData, obs: np.ndarray) -> tuple[float, bool]:
+    def one(d: mujoco.MjData) -> tuple[float, bool]:
         x, _, y = d.site_xpos[0]
         terminated = bool(y <= 1)
         v1, v2 = d.qvel[1:3]
         dist_penalty = 0.01 * x**2 + (y - 2) ** 2
         vel_penalty = 1e-3 * v1**2 + 5e-3 * v2**2
         return float(healthy * int(not terminated) - dist_penalty - vel_penalty), terminated
+
+    def outcome(datas: list[mujoco.MjData], obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        # env by env: numpy's x**2 of a scalar rounds unlike that of an array, and gymnasium's is a scalar's
+        reward, terminated = zip(*map(one, datas))
+        return np.array(reward), np.array(terminated)
 
     return Task(observe, outcome, True)
 
@@ -119,13 +127,13 @@ class MujocoBatchEnvs:
         return obs * self.keep
 
     def send(self, group: int, actions: np.ndarray) -> None:
-        n, model, skip, task = self.num_envs, self.model, self.frame_skip, self.task
-        obs, env_reward, terminated = np.empty((n, self.obs_size)), np.empty(n), np.empty(n, bool)
+        model, skip, observe = self.model, self.frame_skip, self.task.observe
+        obs = np.empty((self.num_envs, self.obs_size))
         for i, d in enumerate(self.datas):
             d.ctrl[:] = actions[i]
             mujoco.mj_step(model, d, nstep=skip)
-            obs[i] = task.observe(d)
-            env_reward[i], terminated[i] = task.outcome(d, obs[i])
+            obs[i] = observe(d)
+        env_reward, terminated = self.task.outcome(self.datas, obs)
         self.elapsed += 1
         self.ret += env_reward
         truncated = self.elapsed >= self.max_steps
