@@ -2,31 +2,16 @@
 any test's first TensorFlow op fixes them; and the suite runs on every usable core (up to
 ``WORKERS``) where pytest-xdist is installed (the test extra): tests go to whichever worker
 is free, but a file with a module fixture that trains goes to one worker whole, so the fixture
-is built once. ``-n 0`` runs the suite in one process.
+is built once. ``-n 0`` runs the suite in one process."""
 
-The whole session shares one XLA cache (``compile_cache``): the main process makes it before
-any worker starts, and the workers and every run a test starts inherit it through
-``TF_XLA_FLAGS``, so the suite's many runs of a few small configs compile each program once.
-A cache the caller set is used as it is. A test that needs a process without it (a cold cache
-of its own, a new user's first run) leaves ``TF_XLA_FLAGS`` out of that process's environment."""
-
-import atexit
 import importlib.util
-import os
-import shutil
-import tempfile
 
 import pytest
 
-from derl_rnn.compile_cache import FLAG, with_cache
 from derl_rnn.config import TrainConfig
 from derl_rnn.cpu import usable_cores, use_threads
 from derl_rnn.quiet import import_tensorflow
 
-if FLAG not in os.environ.get("TF_XLA_FLAGS", ""):  # TensorFlow reads it when it starts, just below
-    _cache = tempfile.mkdtemp(prefix="derl_rnn_suite_xla_")
-    atexit.register(shutil.rmtree, _cache, ignore_errors=True)
-    os.environ["TF_XLA_FLAGS"] = with_cache(dict(os.environ), _cache)["TF_XLA_FLAGS"]
 import_tensorflow()  # each worker's, without its C++ start-up lines
 use_threads(TrainConfig.__dataclass_fields__["threads"].default)
 WORKERS = 4

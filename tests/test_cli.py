@@ -209,8 +209,7 @@ def test_a_first_run_reads_clean(tmp_path):
     the command line or from Python."""
     flags = "--env CartPole-v1 --num-envs 2 --steps-per-env 16 --total-steps 32 --epochs 1 --minibatches 1"
     cmd = [sys.executable, "-m", "derl_rnn.run", *flags.split(), "--logdir", str(tmp_path)]
-    # a new user's environment: without the suite's quiet import and its XLA cache
-    env = {k: v for k, v in os.environ.items() if k not in (*QUIET_VARS, "TF_XLA_FLAGS")}
+    env = {k: v for k, v in os.environ.items() if k not in QUIET_VARS}
     out = subprocess.run(cmd, capture_output=True, text=True, env=env)
     assert out.returncode == 0
     lines = out.stderr.strip().splitlines()

@@ -20,8 +20,7 @@ def test_with_cache_adds_the_flag_once():
 def test_a_warm_cache_gives_the_same_run(tmp_path):
     flags = "--env CartPole-v1 --policy gru --units 8 --num-envs 2 --steps-per-env 32 --total-steps 64"
     flags += " --epochs 2 --minibatches 2"
-    suite = {k: v for k, v in os.environ.items() if k != "TF_XLA_FLAGS"}  # without the suite's own cache
-    env = with_cache(suite, str(tmp_path / "cache"))
+    env = with_cache(dict(os.environ), str(tmp_path / "cache"))
     curves = []
     for name in ("cold", "warm"):
         cmd = [sys.executable, "-m", "derl_rnn.run", *flags.split(), "--logdir", str(tmp_path), "--run-name", name]

@@ -49,8 +49,7 @@ def test_plan_for_each_state_of_a_run_folder(tmp_path):
 
 
 @pytest.mark.slow
-def test_quick_experiment_then_relaunch_skips_then_resumes(tmp_path, capsys, monkeypatch):
-    monkeypatch.delenv("TF_XLA_FLAGS")  # the suite's cache would stand in for the study's own
+def test_quick_experiment_then_relaunch_skips_then_resumes(tmp_path, capsys):
     """The blog's experiment at its --quick size (one seed of 20k steps, through the launcher);
     launched again nothing retrains; asked for more steps a run continues."""
     import experiments.acrobot_gru_reinforce as acrobot
