@@ -2,7 +2,8 @@
 any test's first TensorFlow op fixes them; and the suite runs on every usable core (up to
 ``WORKERS``) where pytest-xdist is installed (the test extra): tests go to whichever worker
 is free, but a file with a module fixture that trains goes to one worker whole, so the fixture
-is built once. ``-n 0`` runs the suite in one process."""
+is built once. ``-n 0`` runs the suite in one process. The main process of a run on workers
+only hands the tests out, so it does not import TensorFlow: the workers start as soon as it does."""
 
 import importlib.util
 
@@ -12,8 +13,6 @@ from derl_rnn.config import TrainConfig
 from derl_rnn.cpu import usable_cores, use_threads
 from derl_rnn.quiet import import_tensorflow
 
-import_tensorflow()  # each worker's, without its C++ start-up lines
-use_threads(TrainConfig.__dataclass_fields__["threads"].default)
 WORKERS = 4
 
 
@@ -21,6 +20,9 @@ def pytest_configure(config):
     config.addinivalue_line("markers", "slow: trains for seconds; the quick loop leaves it out (-m 'not slow')")
     if getattr(config, "workerinput", {}).get("loadgroup"):  # a worker parses the command line, not our -n
         config.option.loadgroup = True
+    if hasattr(config, "workerinput") or not getattr(config.option, "numprocesses", 0):  # where tests run
+        import_tensorflow()  # without its C++ start-up lines
+        use_threads(TrainConfig.__dataclass_fields__["threads"].default)
 
 
 @pytest.hookimpl(optionalhook=True)

@@ -18,6 +18,7 @@ optuna = pytest.importorskip("optuna")
 FIXED = ["--", "--num-envs", "2", "--steps-per-env", "64", "--epochs", "1", "--minibatches", "2", "--jit", "false"]
 
 
+@pytest.mark.slow
 def test_search_runs_trials_and_a_second_invocation_continues_the_study(tmp_path, capsys):
     space = tmp_path / "space.json"
     space.write_text(json.dumps({"lr": {"low": 1e-4, "high": 3e-3, "log": True}, "units": {"choices": [8, 16]}}))
