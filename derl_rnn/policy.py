@@ -179,19 +179,28 @@ class ActorCritic(keras.Model):
     def make_act(
         self, generator: tf.random.Generator, deterministic: bool = False, jit: bool = True
     ) -> tf.types.experimental.ConcreteFunction:
-        """One compiled call per vector step: (obs, state) -> action, log-prob, value, next state."""
-        spec = [self.obs_spec(None), tf.TensorSpec((None, self.state_size), tf.float32)]
+        """One compiled call per vector step: (obs, state) -> action, log-prob, value, next state.
 
+        With ``jit`` the network and the choice of the action are two XLA programs: XLA compiles
+        the sampling inside the network's program into one several times slower than the two, and
+        the actions and log-probs are the same bits either way (``tests/test_runner.py``)."""
+        spec = [self.obs_spec(None), tf.TensorSpec((None, self.state_size), tf.float32)]
         # plain Python branching only: no AutoGraph, whose re-parsing warns once per later policy
-        @tf.function(input_signature=spec, jit_compile=jit, autograph=False)
-        def act(obs, state):
-            params, value, next_state = self.step(obs, state)
+        forward = tf.function(self.step, jit_compile=jit, autograph=False)
+
+        @tf.function(jit_compile=jit, autograph=False)
+        def choose(params):
             d = self.dist(params)
             if deterministic:
                 action = self.mode(params)
             else:
                 action = d.sample(seed=tf.cast(generator.make_seeds(1)[:, 0], tf.int32))
-            return action, d.log_prob(action), value, next_state
+            return action, d.log_prob(action)
+
+        @tf.function(input_signature=spec, autograph=False)
+        def act(obs, state):
+            params, value, next_state = forward(obs, state)
+            return (*choose(params), value, next_state)
 
         return act.get_concrete_function()  # calling it skips tf.function's dispatch: ~2x less overhead
 

@@ -173,3 +173,31 @@ def test_dopri_bptt_trains_without_xla_and_everything_else_with_it():
     metrics = t.alg.update(t.alg.prepare(t.runner.collect(4)), 0.0, t.rng)
     assert np.isfinite(metrics["policy_loss"])
     assert trainer("--policy", "ltc", "--grad", "adjoint", "--solver", "dopri").policy.xla_differentiable
+
+
+@pytest.mark.parametrize("flags", [["--policy", "ltc"], ["--policy", "gru", "--env", "CartPole-v1"]])
+def test_the_act_steps_two_xla_programs_give_the_bits_of_one(flags):
+    """make_act compiles the network and the action's choice as two XLA programs, for speed; the
+    actions, log-probs, values and states must be those of the whole step as one program."""
+    import tensorflow as tf
+
+    policy = trainer(*flags, "--num-envs", "4").policy
+
+    def one_program(generator):
+        @tf.function(jit_compile=True, autograph=False)
+        def act(obs, state):
+            params, value, next_state = policy.step(obs, state)
+            d = policy.dist(params)
+            action = d.sample(seed=tf.cast(generator.make_seeds(1)[:, 0], tf.int32))
+            return action, d.log_prob(action), value, next_state
+
+        return act
+
+    generators = [tf.random.Generator.from_seed(7) for _ in range(2)]
+    ours, whole = policy.make_act(generators[0]), one_program(generators[1])
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        obs = tf.constant(rng.normal(size=(4, policy.obs_dim)), tf.float32)
+        state = tf.constant(rng.normal(0, 0.5, (4, policy.state_size)), tf.float32)
+        for a, b in zip(ours(obs, state), whole(obs, state)):
+            assert_equal(a.numpy(), b.numpy())
