@@ -42,11 +42,10 @@ def timed(fn: Callable, totals: dict[str, float], key: str) -> Callable:
     return wrapper
 
 
-def split(flags: list[str], repeats: int) -> dict[str, float]:
-    """ms per vector step of each of ``PARTS`` and of the whole loop, for the run ``flags`` describe."""
-    cfg = parse_config(flags)[0]
-    trainer = Trainer(cfg, "/nonexistent")  # kept: it holds the generator the act step samples with
-    runner = trainer.runner
+def split(trainer: Trainer, repeats: int) -> dict[str, float]:
+    """ms per vector step of each of ``PARTS`` and of the whole loop, for ``trainer``'s runner (whose
+    methods it wraps in timers)."""
+    cfg, runner = trainer.cfg, trainer.runner
     totals = dict.fromkeys(("envs", "env_step", "loop"), 0.0)
     runner.envs.send = timed(runner.envs.send, totals, "envs")
     runner.envs.receive = timed(runner.envs.receive, totals, "envs")
@@ -79,13 +78,11 @@ def in_a_loop(step: Callable, start: tuple, repeats: int) -> float:
     return statistics.median(times) / LOOP * 1e3
 
 
-def act_alone(flags: list[str], repeats: int) -> dict[str, float]:
-    """ms per act step of the policy ``flags`` describe in a loop with no envs (its observation
-    moved each step, so that nothing folds away): sampled with XLA as the runner's and without,
-    and its deterministic mode with XLA; and per empty ``numpy_function`` call of the batch."""
-    cfg = parse_config(flags)[0]
-    policy = Trainer(cfg, "/nonexistent").policy
-    n = cfg.num_envs
+def act_alone(trainer: Trainer, repeats: int) -> dict[str, float]:
+    """ms per act step of ``trainer``'s policy in a loop with no envs (its observation moved each
+    step, so that nothing folds away): sampled with XLA as the runner's and without, and its
+    deterministic mode with XLA; and per empty ``numpy_function`` call of the batch."""
+    policy, n = trainer.policy, trainer.cfg.num_envs
     obs = tf.random.normal((n, policy.obs_dim))
     state = tf.zeros((n, policy.state_size))
     out = {}
@@ -117,12 +114,14 @@ def main(argv: list[str] | None = None) -> int:
     steps = max(1, 2048 // args.num_envs)  # a rollout of the default 2,048 env steps
     flags = ["--policy", args.policy, "--env", args.env, "--num-envs", str(args.num_envs)]
     flags += ["--steps-per-env", str(steps), *args.extra.split()]
-    ms = split(flags, args.repeats)
+    # kept to the end: it holds the generator its runner's act step samples with
+    trainer = Trainer(parse_config(flags)[0], "/nonexistent")
+    ms = split(trainer, args.repeats)
     print(f"{args.policy}, {args.num_envs} envs, {args.env}: ms per vector step (median of {args.repeats} rollouts)")
     for key, value in ms.items():
         print(f"  {key:<22} {value:7.3f}")
     print(f"the last part alone, ms per iteration of a loop of {LOOP} (median of {args.repeats}):")
-    for key, value in act_alone(flags, args.repeats).items():
+    for key, value in act_alone(trainer, args.repeats).items():
         print(f"  {key:<22} {value:7.3f}")
     return 0
 

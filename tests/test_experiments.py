@@ -142,7 +142,8 @@ def test_the_rollout_split_times_each_part_of_a_vector_step():
     """experiments/rollout_split.py: its timers must sit on the loop that runs (a loop traced before
     they were put on would leave the envs' and the runner's parts at zero)."""
     from experiments.rollout_split import PARTS, split
+    from tests.helpers import trainer
 
-    flags = "--env CartPole-v1 --policy gru --units 4 --num-envs 2 --steps-per-env 8".split()
-    ms = split(flags, repeats=1)
+    t = trainer(*"--env CartPole-v1 --policy gru --units 4 --num-envs 2 --steps-per-env 8".split())
+    ms = split(t, repeats=1)
     assert all(ms[k] > 0 for k in PARTS), ms
