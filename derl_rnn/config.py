@@ -37,7 +37,7 @@ WIRED_KINDS = ("ltc", "ltc_synaptic", "cfc")  # the cells a wiring applies to
 # the envs derl_rnn.envs.mujoco_batch restates, and from how many envs it steps them faster than SerialEnvs
 MUJOCO_BATCH_ENVS = ("InvertedPendulum-v5", "InvertedDoublePendulum-v5")
 MUJOCO_BATCH_FROM = 16
-# config.json's format, the only one read: in the others the same kind and solver names meant other
+# config.json's format, the only one read, since the others give the same kind and solver names to other
 # cells and solvers (a file without the field is format 1)
 CONFIG_FORMAT = 3
 DEFAULT_UNFOLDS = 6

@@ -3,9 +3,9 @@
 A controller, a robot or another language should be able to run a trained policy with
 TensorFlow alone (or ONNX Runtime, or LiteRT), without this package, its config or the
 checkpoint's statistics. The SavedModel holds the actor and everything around it that the
-evaluation ``Agent`` does too (``actor_step.ActorStep``), frozen: observation masking
+evaluation ``Agent`` does too (``frozen_policy.FrozenPolicy``), frozen: observation masking
 (``--mask-obs``), normalisation with the checkpoint's running statistics, one deterministic
-step (the mean, or the argmax of a discrete policy) and clipping to the action space. The export
+action (the mean, or the argmax of a discrete policy) and clipping to the action space. The export
 reads the run folder alone, the env's spaces from its ``spaces.json``: the exporting process needs
 neither the env nor its package. Its two functions, also its signatures (which name the outputs):
 
@@ -48,7 +48,7 @@ from derl_rnn.spaces import map_obs
 if TYPE_CHECKING:  # TensorFlow loads only once the input is checked
     import tensorflow as tf
 
-    from derl_rnn.actor_step import ActorStep
+    from derl_rnn.frozen_policy import FrozenPolicy
 
 PROG = "python -m derl_rnn.export"
 ONNX_FILE = "model.onnx"
@@ -65,15 +65,15 @@ def env_obs_spec(parts: Any, space: gym.Space) -> tf.TensorSpec | dict[str, tf.T
     return map_obs(lambda p, s: tf.TensorSpec((None, *p.shape), tf.as_dtype(s.dtype)), parts, leaves)
 
 
-def exported_module(step: ActorStep, obs_spec: tf.TensorSpec | dict[str, tf.TensorSpec]) -> tf.Module:
+def exported_module(frozen: FrozenPolicy, obs_spec: tf.TensorSpec | dict[str, tf.TensorSpec]) -> tf.Module:
     """A ``tf.Module`` with ``initial_state(batch_size)`` and ``step(obs, state) -> (action, next_state)``:
-    ``step.actor`` for a batch of observations of ``obs_spec`` (``env_obs_spec``; ``step`` casts them)."""
+    ``frozen.actor`` for a batch of observations of ``obs_spec`` (``env_obs_spec``; ``frozen`` casts them)."""
     import tensorflow as tf
 
-    policy = step.policy
+    policy = frozen.policy
     size = max(policy.actor.state_size, 1)
     module = tf.Module(name="policy")
-    trained = policy.encoder.weights + policy.actor.weights + policy.pi_head.weights
+    trained = policy.obs_encoder.weights + policy.actor.weights + policy.pi_head.weights
     module.weights = [v.value for v in trained]  # tracked, so saved
     module.initial_state = tf.function(
         lambda batch_size: tf.zeros(tf.stack([batch_size, size])),
@@ -81,7 +81,7 @@ def exported_module(step: ActorStep, obs_spec: tf.TensorSpec | dict[str, tf.Tens
         autograph=False,
     )
     module.step = tf.function(
-        step.actor,
+        frozen.actor,
         input_signature=[obs_spec, tf.TensorSpec((None, size), tf.float32, name="state")],
         autograph=False,
     )
@@ -137,12 +137,12 @@ def export(run_dir: str, out_dir: str, onnx: bool = False) -> None:
             raise ValueError('--onnx needs tf2onnx: pip install -e ".[onnx]"') from None
     import tensorflow as tf
 
-    from derl_rnn.actor_step import ActorStep, load_policy, load_spaces
     from derl_rnn.envs.spec import EnvSpec
+    from derl_rnn.frozen_policy import FrozenPolicy, load_policy, load_spaces
 
     policy, obs_norm, _ = load_policy(run_dir)
     obs_spec = env_obs_spec(policy.parts, load_spaces(run_dir, cfg)[0])
-    module = exported_module(ActorStep(policy, obs_norm, EnvSpec.of(cfg)), obs_spec)
+    module = exported_module(FrozenPolicy(policy, obs_norm, EnvSpec.of(cfg)), obs_spec)
     parent, name = os.path.split(os.path.abspath(out_dir))
     os.makedirs(parent, exist_ok=True)
     remove_dead_exports(parent, name)

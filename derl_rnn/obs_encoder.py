@@ -1,12 +1,11 @@
-"""Observation -> one feature vector per env step, the input of the actor's and the critic's cell.
+"""Observation -> one feature vector per env step, the input of the actor's and the critic's core.
 
 Each part of the observation (``spaces.ObsPart``) is encoded on its own and the results are
 concatenated: a float Box flattened (already normalised in numpy), an image scaled to [0, 1]
 and passed through a CNN that fits its size (``image_cnn``), a Discrete one-hot, a MultiDiscrete
 as its concatenated one-hots, a MultiBinary as floats. A single 1-d Box passes through
-untouched, so that the flat-vector envs train exactly as before this layer existed. The layer
-is shared by the actor and the critic (as SB3's on-policy feature extractor is), so both
-losses train the CNN.
+untouched: it is already the feature vector. The layer is shared by the actor and the critic
+(as SB3's on-policy feature extractor is), so both losses train the CNN.
 """
 
 from __future__ import annotations

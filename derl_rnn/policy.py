@@ -1,10 +1,10 @@
 """Actor-critic around any Keras RNN cell (or an MLP), with one flat inner-state vector.
 
 The observation (any space of ``spaces``) is first encoded into one feature vector
-(``ObsEncoder``, shared by actor and critic), which the cells read. The policy's inner state
-is the actor's state concatenated with the critic's, flattened to shape (batch, state_size):
-that vector is what the runner stores as an extra observation at every step and what a
-training sequence starts from.
+(``ObsEncoder``, shared by actor and critic), which the actor's and the critic's recurrent cores
+(``RecurrentCore``) read, each with its head. The policy's inner state is the actor's state
+concatenated with the critic's, flattened to shape (batch, state_size): that vector is what the
+runner stores as an extra observation at every env step and what a training sequence starts from.
 """
 
 from __future__ import annotations
@@ -27,8 +27,10 @@ from derl_rnn.spaces import ObsPart, action_size, obs_parts
 tfd = tfp.distributions
 
 
-class Encoder(keras.layers.Layer):
-    """Encoded observation (and inner state) -> features: an MLP, or one step / an unroll of a cell."""
+class RecurrentCore(keras.layers.Layer):
+    """The actor's or the critic's core, between the observation's features and its head: a recurrent
+    cell, one time step at a time (``advance``) or over a sequence (``unroll``), or an MLP, whose
+    state is empty."""
 
     def __init__(self, kind: str, units: int, ode: OdeOptions | None = None, wiring: dict | None = None, **kwargs):
         super().__init__(**kwargs)
@@ -56,8 +58,8 @@ class Encoder(keras.layers.Layer):
             x = layer(x)
         return x
 
-    def step(self, obs: tf.Tensor, state: tf.Tensor) -> tuple[tf.Tensor, tf.Tensor]:
-        """(B, D), (B, S) -> features (B, H), next state (B, S)."""
+    def advance(self, obs: tf.Tensor, state: tf.Tensor) -> tuple[tf.Tensor, tf.Tensor]:
+        """One time step: (B, D), (B, S) -> features (B, H), next state (B, S)."""
         if self.kind == "mlp":
             return self.mlp(obs), state
         out, new = self.cell(obs, self._split(state))
@@ -68,8 +70,8 @@ class Encoder(keras.layers.Layer):
         """(B, L, D) from initial state (B, S) -> features (B, L, H)."""
         if self.kind == "mlp":
             return self.mlp(obs)
-        if obs.shape[1] == 1:  # the report's L = 1: one cell step, no loop
-            return self.step(obs[:, 0], state)[0][:, None]
+        if obs.shape[1] == 1:  # the report's L = 1: one time step, no loop
+            return self.advance(obs[:, 0], state)[0][:, None]
         return self.rnn(obs, initial_state=self._split(state))
 
 
@@ -100,16 +102,16 @@ class ActorCritic(keras.Model):
         self.action = ActionDistribution(action_space)
         out_dim = action_size(action_space)
         self._parts = tuple(parts.items()) if isinstance(parts, dict) else parts  # untracked by Keras
-        self.encoder = ObsEncoder(parts, name="obs_encoder")
+        self.obs_encoder = ObsEncoder(parts, name="obs_encoder")
         if wiring is not None:
             _check_wiring(units, wiring)
         wired = lambda kind: wiring if kind in WIRED_KINDS else None  # noqa: E731 - the nets a wiring applies to
-        self.actor = Encoder(actor, units, ode, wired(actor), name="actor")
+        self.actor = RecurrentCore(actor, units, ode, wired(actor), name="actor")
         self.pi_head = keras.layers.Dense(
             out_dim, kernel_initializer=keras.initializers.Orthogonal(0.01), name="pi_head"
         )
         self.has_critic = critic != "none"
-        self.critic = Encoder(critic, units, ode, wired(critic), name="critic") if self.has_critic else None
+        self.critic = RecurrentCore(critic, units, ode, wired(critic), name="critic") if self.has_critic else None
         self.v_head = keras.layers.Dense(1, name="v_head") if self.has_critic else None
         if self.action.kind == "box":
             self.log_std = self.add_weight(shape=(out_dim,), initializer="zeros", name="log_std")
@@ -117,7 +119,7 @@ class ActorCritic(keras.Model):
         self._split_at = [self.actor.state_size, self.state_size - self.actor.state_size]
         # build every weight now, so optimizers and checkpoints see them all
         zeros = tf.nest.map_structure(lambda s: tf.zeros(s.shape, s.dtype), self.obs_spec(1))
-        self.step(zeros, tf.zeros((1, self.state_size)))
+        self.act(zeros, tf.zeros((1, self.state_size)))
 
     @property
     def parts(self) -> ObsPart | dict[str, ObsPart]:
@@ -153,7 +155,7 @@ class ActorCritic(keras.Model):
         times slower than TensorFlow's own kernels; an ODE cell's unrolled sub-steps gain more
         from XLA than that costs (``experiments/README.md``, the memory study)."""
         kinds = {e.kind for e in (self.actor, self.critic) if e is not None}
-        return self.xla_differentiable and (not self.encoder.cnns or bool(kinds & set(ODE_CELLS)))
+        return self.xla_differentiable and (not self.obs_encoder.cnns or bool(kinds & set(ODE_CELLS)))
 
     def initial_state(self, batch: int) -> np.ndarray:
         return np.zeros((batch, self.state_size), np.float32)
@@ -165,27 +167,28 @@ class ActorCritic(keras.Model):
         """The deterministic action: the mean, or the most likely choice of each discrete component."""
         return self.action.mode(params)
 
-    def actor_step(self, obs, state: tf.Tensor) -> tuple[tf.Tensor, tf.Tensor]:
-        """The actor alone, observations (B, ...) and its state (B, actor.state_size) -> (distribution
-        params, next actor state): acting needs no critic."""
-        feat, state = self.actor.step(self.encoder(obs), state)
+    def actor_act(self, obs, state: tf.Tensor) -> tuple[tf.Tensor, tf.Tensor]:
+        """``act`` without the critic, observations (B, ...) and the actor's state (B, actor.state_size)
+        -> (distribution params, next actor state): acting needs no critic."""
+        feat, state = self.actor.advance(self.obs_encoder(obs), state)
         return self.pi_head(feat), state
 
-    def step(self, obs, state: tf.Tensor) -> tuple[tf.Tensor, tf.Tensor, tf.Tensor]:
-        """One env step for a batch: -> (distribution params, value, next state)."""
+    def act(self, obs, state: tf.Tensor) -> tuple[tf.Tensor, tf.Tensor, tf.Tensor]:
+        """One time step for a batch of observations (B, ...) and inner states (B, S) -> (distribution
+        params, value, next state)."""
         sa, sc = tf.split(state, self._split_at, axis=-1)
-        x = self.encoder(obs)
-        feat, sa = self.actor.step(x, sa)
+        x = self.obs_encoder(obs)
+        feat, sa = self.actor.advance(x, sa)
         params = self.pi_head(feat)
         if not self.has_critic:
             return params, tf.zeros(tf.shape(x)[:1]), sa
-        vfeat, sc = self.critic.step(x, sc)
+        vfeat, sc = self.critic.advance(x, sc)
         return params, self.v_head(vfeat)[:, 0], tf.concat([sa, sc], -1)
 
     def forward_sequences(self, obs, state: tf.Tensor) -> tuple[tf.Tensor, tf.Tensor]:
         """Training pass over sequences (B, L, ...) from their stored first states -> (params, values)."""
         sa, sc = tf.split(state, self._split_at, axis=-1)
-        x = self.encoder(obs)
+        x = self.obs_encoder(obs)
         params = self.pi_head(self.actor.unroll(x, sa))
         if not self.has_critic:
             return params, tf.zeros(tf.shape(x)[:2])
@@ -194,14 +197,15 @@ class ActorCritic(keras.Model):
     def make_act(
         self, generator: tf.random.Generator, deterministic: bool = False, jit: bool = True
     ) -> tf.types.experimental.ConcreteFunction:
-        """One compiled call per vector step: (obs, state) -> action, log-prob, value, next state.
+        """``act`` and the choice of the action, compiled: (obs, state) -> action, log-prob, value, next
+        state, one call per vector step.
 
         With ``jit`` the network and the choice of the action are two XLA programs: XLA compiles
         the sampling inside the network's program into one several times slower than the two, and
         the actions and log-probs are the same bits either way (``tests/test_runner.py``)."""
         spec = [self.obs_spec(None), tf.TensorSpec((None, self.state_size), tf.float32)]
         # plain Python branching only: no AutoGraph, whose re-parsing warns once per later policy
-        forward = tf.function(self.step, jit_compile=jit, autograph=False)
+        forward = tf.function(self.act, jit_compile=jit, autograph=False)
 
         @tf.function(jit_compile=jit, autograph=False)
         def choose(params):
@@ -222,7 +226,7 @@ class ActorCritic(keras.Model):
     def make_value(self) -> tf.types.experimental.ConcreteFunction:
         spec = [self.obs_spec(None), tf.TensorSpec((None, self.state_size), tf.float32)]
         return tf.function(
-            lambda obs, state: self.step(obs, state)[1], input_signature=spec, autograph=False
+            lambda obs, state: self.act(obs, state)[1], input_signature=spec, autograph=False
         ).get_concrete_function()
 
 

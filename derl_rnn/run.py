@@ -28,16 +28,16 @@ def where_to_go_on(trainer) -> str:
     again = f"{PROG} --resume {trainer.run_dir}"
     if not is_started(trainer.run_dir):
         return "nothing was written; run the same command again"
-    if trainer.saved_step is None:
+    if trainer.saved_env_steps is None:
         return f"it has no checkpoint yet; start it over with: {again}"
-    return f"its checkpoint at step {trainer.saved_step:,} is intact; continue with: {again}"
+    return f"its checkpoint at step {trainer.saved_env_steps:,} is intact; continue with: {again}"
 
 
 def finished(trainer) -> str:
     """The run's last line: where it is and what the user types next."""
     run_dir, more = trainer.run_dir, 2 * trainer.cfg.total_steps
     return (
-        f"done: {trainer.step:,} steps in {run_dir}; next: python -m derl_rnn.evaluate {run_dir} | "
+        f"done: {trainer.env_steps:,} steps in {run_dir}; next: python -m derl_rnn.evaluate {run_dir} | "
         f"python -m derl_rnn.export {run_dir} OUT_DIR | tensorboard --logdir {os.path.dirname(run_dir) or '.'} | "
         f"{PROG} --resume {run_dir} --total-steps {more}"
     )
@@ -73,17 +73,17 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except KeyboardInterrupt:
         signum = trainer.stop_signal or signal.SIGINT
-        print(f"\n{PROG}: interrupted at step {trainer.step:,}; {where_to_go_on(trainer)}", file=sys.stderr)
+        print(f"\n{PROG}: interrupted at step {trainer.env_steps:,}; {where_to_go_on(trainer)}", file=sys.stderr)
         return 128 + signum
     except EnvError as e:
         log = os.path.join(run_dir, ERROR_LOG)
         with open(log, "w") as f:
             traceback.print_exception(e, file=f)
-        step = trainer.step if e.step is None else e.step
+        step = trainer.env_steps if e.step is None else e.step
         print(f"{PROG}: error: {e} (at step {step:,}; traceback in {log}); {where_to_go_on(trainer)}", file=sys.stderr)
         return 1
     except FloatingPointError as e:
-        where = f"policy {cfg.policy}, solver {cfg.ode.solver}, step {trainer.step:,}"
+        where = f"policy {cfg.policy}, solver {cfg.ode.solver}, step {trainer.env_steps:,}"
         print(f"{PROG}: error: {e} ({where}); {where_to_go_on(trainer)}", file=sys.stderr)
         return 1
     except OSError as e:  # a full disk, a folder that vanished or became unwritable

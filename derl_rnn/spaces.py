@@ -66,11 +66,12 @@ def is_image(space: gym.Space) -> bool:
 def channels_first(frame: tuple[int, ...]) -> bool:
     """Whether a rank-3 frame is (channels, height, width). As SB3's ``is_image_space_channels_first``:
     when its first axis is the smallest, but only strictly so (a tie, as in MiniGrid's (3, 3, 3)
-    view, is channels last); and never where the CNNs before this rule took the frame channels
-    last (sides of 7 to 16, or of 36 and more), so that those runs load and train as before."""
+    view, is channels last); and never where the first two sides are both 7 to 16, or both 36 and
+    more: those frames are read channels last, so that the runs trained on them keep the meaning
+    of their CNN's weights."""
     a, b, c = frame
-    taken_before = min(a, b) >= 7 and (max(a, b) <= 16 or min(a, b) >= 36)
-    return a < min(b, c) and not taken_before
+    read_channels_last = min(a, b) >= 7 and (max(a, b) <= 16 or min(a, b) >= 36)
+    return a < min(b, c) and not read_channels_last
 
 
 def image_axes(shape: tuple[int, ...]) -> tuple[int, ...]:
@@ -173,7 +174,7 @@ def action_size(space: gym.Space) -> int:
 @dataclasses.dataclass(frozen=True)
 class EnvAction:
     """What makes the policy's action the env's, decided here once for the runner (numpy,
-    ``to_env``) and the frozen step (TensorFlow, ``actor_step.ActorStep``): a Box's clipped to
+    ``to_env``) and the frozen step (TensorFlow, ``frozen_policy.FrozenPolicy``): a Box's clipped to
     ``bounds``, an integer space's shifted by its ``start`` where that is not 0, else as it is."""
 
     bounds: tuple[np.ndarray, np.ndarray] | None = None

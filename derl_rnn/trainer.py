@@ -88,20 +88,20 @@ class Trainer:
         self.runner = Runner(
             self.envs, actor, self.obs_norm, self.reward_scaler, self.generator, env_id=cfg.env, jit=cfg.jit
         )
-        self.step = self.update = 0
-        self.saved_step: int | None = None  # the step of the folder's checkpoint; None: it has none
+        self.env_steps = self.update = 0
+        self.saved_env_steps: int | None = None  # the env steps of the folder's checkpoint; None: it has none
         self.stop_signal: int | None = None  # what stopped train() early, if a signal did
         self.recent = collections.deque(maxlen=20)  # last 20 episodes: (return, length)
         run_folder.check_free(run_dir)  # before reading a checkpoint that another run may be writing
         self.resumed = resume and run_folder.is_run(run_dir)
         if self.resumed:
             self.restore()
-            self.saved_step = self.step
+            self.saved_env_steps = self.env_steps
             self.check_history()
 
     def save(self) -> None:
         info = {
-            "step": self.step,
+            "step": self.env_steps,  # the checkpoint's key, as progress.csv's column
             "update": self.update,
             "rng": self.rng.bit_generator.state,
             "recent": list(self.recent),
@@ -113,12 +113,12 @@ class Trainer:
         }
         checkpoint.save(run_folder.checkpoint_path(self.run_dir), self.policy, self.alg.optimizer, info, arrays)
         every = self.cfg.keep_checkpoints
-        if every and self.step // every > (self.saved_step or 0) // every:
-            run_folder.keep_checkpoint(self.run_dir, self.step)
+        if every and self.env_steps // every > (self.saved_env_steps or 0) // every:
+            run_folder.keep_checkpoint(self.run_dir, self.env_steps)
 
     def restore(self) -> None:
         info, arrays = checkpoint.load(run_folder.checkpoint_path(self.run_dir), self.policy, self.alg.optimizer)
-        self.step, self.update = info["step"], info["update"]
+        self.env_steps, self.update = info["step"], info["update"]
         self.rng.bit_generator.state = info["rng"]
         self.recent.extend(tuple(e) for e in info["recent"])
         self.obs_norm.load(arrays.get("obs_norm", {}))  # none saved: no Box part
@@ -131,10 +131,10 @@ class Trainer:
         path, tb = os.path.join(self.run_dir, PROGRESS), os.path.join(self.run_dir, TENSORBOARD)
         rows = read_rows(path) if os.path.isfile(path) else []
         last = int(rows[-1]["step"]) if rows else 0
-        if last < self.step and os.path.isdir(tb) and os.listdir(tb):
+        if last < self.env_steps and os.path.isdir(tb) and os.listdir(tb):
             what = "is missing" if not os.path.isfile(path) else f"ends at step {last:,}"
             raise ValueError(
-                f"{path} {what}, before the checkpoint's step {self.step:,}; resuming would rebuild {tb} from it "
+                f"{path} {what}, before the checkpoint's step {self.env_steps:,}; resuming would rebuild {tb} from it "
                 f"and lose the curve: restore {PROGRESS}, or move {tb} away to resume without the history"
             )
 
@@ -144,7 +144,7 @@ class Trainer:
         that ended in the rollout it trained on)."""
         if self.overlap:
             return self._iterate_overlapped()
-        rollout, rollout_s = timed(lambda: self._collect(self.step))
+        rollout, rollout_s = timed(lambda: self._collect(self.env_steps))
         metrics, update_s = timed(lambda: self._learn(rollout))
         metrics.update(rollout_s=rollout_s, update_s=update_s, iteration_s=rollout_s + update_s)
         return self._advance(rollout, metrics)
@@ -155,8 +155,8 @@ class Trainer:
         rollout = self.overlap.pending
         if rollout is None:  # a start or a resume: nothing was collected during an update
             self.overlap.sync()
-            rollout, first_s = timed(lambda: self._collect(self.step))
-        collected = self.step + rollout.steps
+            rollout, first_s = timed(lambda: self._collect(self.env_steps))
+        collected = self.env_steps + rollout.steps
         more = collected < self.cfg.total_steps
         metrics, rollout_s, update_s = self.overlap.run(
             lambda: self._learn(rollout), lambda: self._collect(collected) if more else None
@@ -175,10 +175,10 @@ class Trainer:
         return self.runner.collect(min(cfg.steps_per_env, left), episodes, budget, first_step=collected)
 
     def _learn(self, rollout: Rollout) -> dict:
-        return self.alg.update(self.alg.prepare(rollout), self.step / self.cfg.total_steps, self.rng)
+        return self.alg.update(self.alg.prepare(rollout), self.env_steps / self.cfg.total_steps, self.rng)
 
     def _advance(self, rollout: Rollout, metrics: dict) -> tuple[dict, list]:
-        self.step += rollout.steps
+        self.env_steps += rollout.steps
         self.update += 1
         self.recent.extend(rollout.episodes)
         return metrics, rollout.episodes
@@ -186,7 +186,7 @@ class Trainer:
     def train(self) -> None:
         """Train to ``cfg.total_steps``. Ctrl-C (or SIGTERM, SIGHUP) stops after the current update
         with a checkpoint; a second stops at once, at the last checkpoint. Either raises
-        KeyboardInterrupt, with the signal in ``stop_signal``; ``saved_step`` says where the run can
+        KeyboardInterrupt, with the signal in ``stop_signal``; ``saved_env_steps`` says where the run can
         go on from."""
         lock = run_folder.Lock(self.run_dir)  # makes the folder; Busy, before any write, if another run has it
         try:
@@ -216,20 +216,20 @@ class Trainer:
     def _loop(self) -> None:
         cfg = self.cfg
         title = f"{cfg.alg} {cfg.policy} {cfg.env}"
-        logger = Logger(self.run_dir, cfg.total_steps, title, resume_step=self.step if self.resumed else None)
+        logger = Logger(self.run_dir, cfg.total_steps, title, resume_step=self.env_steps if self.resumed else None)
         # a resumed run starts fresh episodes, seeded by where it stopped
         self.runner.reset(seed=cfg.seed + 1_000_003 * self.update)
         stop = StopOnInterrupt()
         try:
             with stop:
-                while self.step < cfg.total_steps and not stop.requested:
+                while self.env_steps < cfg.total_steps and not stop.requested:
                     metrics, ended = self.iterate()
                     ret, length = np.mean(self.recent, axis=0) if self.recent else (np.nan, np.nan)
                     row = {"update": self.update, "episode_return": float(ret), "episode_length": float(length)}
-                    logger.log(self.step, {**row, "episodes": len(ended), **metrics})
-                    if self.update % cfg.save_every == 0 or self.step >= cfg.total_steps or stop.requested:
+                    logger.log(self.env_steps, {**row, "episodes": len(ended), **metrics})
+                    if self.update % cfg.save_every == 0 or self.env_steps >= cfg.total_steps or stop.requested:
                         self.save()
-                        self.saved_step = self.step
+                        self.saved_env_steps = self.env_steps
             if stop.requested:
                 self._drop_pending()
                 raise KeyboardInterrupt

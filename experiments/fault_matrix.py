@@ -34,8 +34,8 @@ import time
 import numpy as np
 
 from derl_rnn import run_folder
-from derl_rnn.actor_step import load_policy
 from derl_rnn.files import TEMP_SUFFIX
+from derl_rnn.frozen_policy import load_policy
 from derl_rnn.logger import read_rows
 
 TINY = "--env CartPole-v1 --num-envs 2 --steps-per-env 32 --units 8".split()

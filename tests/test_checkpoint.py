@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from derl_rnn import checkpoint, run_folder
-from derl_rnn.actor_step import load_policy
 from derl_rnn.config import CELL_KINDS, CONFIG_FORMAT
+from derl_rnn.frozen_policy import load_policy
 from tests.helpers import saved_run, trainer
 
 TINY = ["--env", "CartPole-v1", "--num-envs", "2", "--units", "4"]

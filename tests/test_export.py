@@ -93,7 +93,7 @@ def perturb(t):
         v.assign(v.numpy() + rng.normal(0, 0.3, v.shape))
     obs = t.obs_norm(rng.normal(size=(PROBES, policy.obs_dim)))
     state = rng.normal(0, 0.5, (PROBES, policy.actor.state_size)).astype(np.float32)
-    feat = policy.actor.step(obs, state)[0].numpy()
+    feat = policy.actor.advance(obs, state)[0].numpy()
     kernel = rng.normal(size=policy.pi_head.kernel.shape)
     out = feat @ kernel
     policy.pi_head.kernel.assign(kernel * 2 / out.std())

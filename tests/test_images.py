@@ -175,5 +175,5 @@ def test_each_image_layout_learns_the_quadrant_task(tmp_path, wrapper):
     )
     Trainer(cfg, str(tmp_path / "r")).train()
     agent = Agent.load(str(tmp_path / "r"))
-    assert agent.policy.encoder.cnns  # read as an image, not as flattened floats
+    assert agent.policy.obs_encoder.cnns  # read as an image, not as flattened floats
     assert greedy_score(agent) >= 0.9

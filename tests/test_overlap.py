@@ -24,14 +24,14 @@ def test_the_actor_collects_with_the_weights_from_before_the_update():
     before = weights(t.policy)
     t.iterate()  # rollout 0 with w0; update 0 (w0 -> w1) while rollout 1 is collected with w0
     pending = t.overlap.pending
-    assert pending is not None and pending.steps == 64 and t.step == 64
+    assert pending is not None and pending.steps == 64 and t.env_steps == 64
     assert same(weights(t.overlap.actor), before) and not same(weights(t.policy), before)
     # the pending rollout's recorded values are w0's, not w1's
     value = t.overlap.actor.make_value()
     np.testing.assert_allclose(value(pending.obs[0], pending.state[0]).numpy(), pending.value[0], rtol=1e-6)
     after_first = weights(t.policy)
     t.iterate()  # update 1 on rollout 1 (w1 -> w2) while rollout 2 is collected with w1
-    assert same(weights(t.overlap.actor), after_first) and t.step == 128
+    assert same(weights(t.overlap.actor), after_first) and t.env_steps == 128
 
 
 def test_the_last_update_collects_nothing_more():
@@ -39,7 +39,7 @@ def test_the_last_update_collects_nothing_more():
     t.runner.reset(seed=0)
     t.iterate()
     t.iterate()
-    assert t.step == 128 and t.overlap.pending is None
+    assert t.env_steps == 128 and t.overlap.pending is None
 
 
 @pytest.mark.slow

@@ -12,12 +12,12 @@ import pytest
 import tensorflow as tf
 
 import tests.space_envs  # noqa: F401  (registers the envs)
-from derl_rnn.actor_step import ActorStep
 from derl_rnn.analysis.agent import Agent
 from derl_rnn.envs.make import make_env
 from derl_rnn.envs.normalizers import ObsNormalizer
 from derl_rnn.envs.spec import EnvSpec
 from derl_rnn.export import ONNX_OPSET, env_obs_spec, exported_module, signatures
+from derl_rnn.frozen_policy import FrozenPolicy
 from derl_rnn.obs_encoder import ObsEncoder
 from derl_rnn.spaces import obs_parts
 from derl_rnn.trainer import Trainer
@@ -117,7 +117,7 @@ def test_the_export_acts_as_the_checkpoint_for_each_kind(trained, kind, tmp_path
         want.append(agent.act(obs)[0])
     batch = {k: np.stack([o[k] for o in raw]) for k in raw[0]} if isinstance(raw[0], dict) else np.stack(raw)
     spec = env_obs_spec(agent.policy.parts, env.observation_space)
-    module = exported_module(ActorStep(agent.policy, agent.obs_norm, agent.spec), spec)
+    module = exported_module(FrozenPolicy(agent.policy, agent.obs_norm, agent.spec), spec)
     tf.saved_model.save(module, str(tmp_path / "model"), signatures=signatures(module))
     loaded = tf.saved_model.load(str(tmp_path / "model"))
     state = loaded.initial_state(len(raw))
@@ -273,6 +273,6 @@ def test_a_dict_run_resumes_with_its_part_statistics(tmp_path):
 
     derl_rnn.train(config(*flags, "--total-steps", "2048"), resume=str(tmp_path / "r"))
     again = Trainer(config(*flags, "--total-steps", "2048"), str(tmp_path / "r"), resume=True)
-    assert again.step == 2048
+    assert again.env_steps == 2048
     assert set(again.obs_norm.state()) == set(saved) == {"pos.mean", "pos.var", "pos.count"}
     assert again.obs_norm.state()["pos.count"] > saved["pos.count"]

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from derl_rnn import run_folder
-from derl_rnn.actor_step import load_policy
+from derl_rnn.frozen_policy import load_policy
 from derl_rnn.logger import WALL_CLOCK
 from derl_rnn.run import main
 
@@ -99,7 +99,7 @@ def test_saved_policy_loads_without_the_trainer(tmp_path):
     policy, obs_norm, cfg = load_policy(run_dir)
     obs = np.random.default_rng(0).normal(size=(5, 4)).astype(np.float32)
     state = np.random.default_rng(1).normal(size=(5, policy.state_size)).astype(np.float32)
-    for a, b in zip(t.policy.step(obs, state), policy.step(obs, state)):
+    for a, b in zip(t.policy.act(obs, state), policy.act(obs, state)):
         np.testing.assert_array_equal(a.numpy(), b.numpy())
     np.testing.assert_array_equal(obs_norm.rms[""].mean, t.obs_norm.rms[""].mean)
     assert obs_norm.rms[""].count == t.obs_norm.rms[""].count and obs_norm.rms[""].count > 1

@@ -1,6 +1,6 @@
 """Looking inside trained policies (the studies that train them are in ``derl_rnn.studies``).
 
-Every function works on any saved run folder (``derl_rnn.actor_step.load_policy``)
+Every function works on any saved run folder (``derl_rnn.frozen_policy.load_policy``)
 and every plot is drawn on a bare ``matplotlib.figure.Figure`` (Agg, no display):
 
 - ``agent``: a saved policy acting in single envs exactly as in training (normalised

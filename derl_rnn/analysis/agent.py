@@ -1,8 +1,8 @@
 """A saved policy acting in one env at a time, as it was trained, for every analysis to share.
 
-``Agent`` carries the inner state from step to step and zeroes it at a new episode (feeding
-the previous episode's state into a new one measures another policy); each step is the
-frozen ``ActorStep``, as in the export. ``rollout`` records what happens.
+``Agent`` carries the inner state from env step to env step and zeroes it at a new episode
+(feeding the previous episode's state into a new one measures another policy); it acts with
+the ``FrozenPolicy``, as the export does. ``rollout`` records what happens.
 """
 
 from __future__ import annotations
@@ -15,11 +15,11 @@ import gymnasium as gym
 import numpy as np
 import tensorflow as tf
 
-from derl_rnn.actor_step import ActorStep, load_policy
 from derl_rnn.config import TrainConfig
 from derl_rnn.envs.make import make_env
 from derl_rnn.envs.normalizers import ObsNormalizer
 from derl_rnn.envs.spec import EnvSpec
+from derl_rnn.frozen_policy import FrozenPolicy, load_policy
 from derl_rnn.policy import ActorCritic
 from derl_rnn.spaces import map_obs, obs_parts
 
@@ -38,10 +38,10 @@ class Agent:
         self.state = policy.initial_state(1)
 
     def _compiled(self, generator: tf.random.Generator | None) -> tf.types.experimental.ConcreteFunction:
-        step = ActorStep(self.policy, self.obs_norm, self.spec, generator)
+        frozen = FrozenPolicy(self.policy, self.obs_norm, self.spec, generator)
         signature = [self.policy.obs_spec(None), tf.TensorSpec((None, self.policy.state_size), tf.float32)]
         # calling the concrete function skips tf.function's dispatch
-        return tf.function(step, input_signature=signature, autograph=False).get_concrete_function()
+        return tf.function(frozen, input_signature=signature, autograph=False).get_concrete_function()
 
     @classmethod
     def load(cls, run_dir: str, deterministic: bool = True, seed: int = 0, step: int | None = None) -> Agent:

@@ -24,7 +24,8 @@ A ``wiring`` (``cells/wiring.py``'s arguments, as for the synaptic LTC) keeps W_
 its synapses (the absent ones start at 0 and get no gradient) and makes the motor neurons
 0 .. motor-1 the cell's outputs. Its polarities do not apply: this LTC has one reversal
 potential per neuron, not one per synapse, and its weights take either sign.
-The README's results say what each of these changes did on the masked cart-pole.
+experiments/README.md ("Why the LTC could not remember, and a centred LTC that can") compares it with
+the report's LTC on the masked cart-pole.
 """
 
 import math

@@ -38,7 +38,7 @@ class RunningMoments:
 def normalise(x: Any, mean: Any, std: Any, clip: float, clip_by_value: Callable = np.clip) -> Any:
     """A Box part's normalisation, clip((x - mean) / std, -clip, clip): in numpy for training
     (float64, with statistics just updated) and, given ``tf.clip_by_value``, in TensorFlow for the
-    frozen step (``actor_step.ActorStep``, float32 constants)."""
+    frozen step (``frozen_policy.FrozenPolicy``, float32 constants)."""
     return clip_by_value((x - mean) / std, -clip, clip)
 
 

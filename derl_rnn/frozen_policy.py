@@ -1,7 +1,7 @@
 """A trained policy as it acts outside training: mask -> normalise -> act -> clip, frozen.
 
 An evaluation that forgets the observation normalisation, or sends an unclipped action to the
-env, measures another policy than the one that was trained. ``ActorStep`` is that step once,
+env, measures another policy than the one that was trained. ``FrozenPolicy`` is that act once,
 in TensorFlow, with the checkpoint's running statistics as constants, for a batch of the env's
 raw observations; the analysis ``Agent`` and the exported SavedModel both call it. What it does
 to an observation and an action is the runner's, applied to tensors: the mask of
@@ -31,8 +31,8 @@ from derl_rnn.spaces import EnvAction
 def load_spaces(run_dir: str, cfg: TrainConfig) -> tuple[gym.Space, gym.Space]:
     """The (observation, action) spaces of the run's env as the run wrote them when it started,
     without the env. A folder without ``spaces.json`` gets them from its env, built once, so that
-    the runs of an earlier derl_rnn still load where their env is installed; where it cannot be
-    built, a ValueError (one line) says both."""
+    it loads where its env is installed; where the env cannot be built, a ValueError (one line)
+    says both."""
     spaces = run_folder.read_spaces(run_dir)
     if spaces is not None:
         return spaces
@@ -57,8 +57,8 @@ def load_policy(run_dir: str, step: int | None = None) -> tuple[ActorCritic, Obs
     return policy, obs_norm, cfg
 
 
-class ActorStep:
-    """The policy's step on the env's raw observations (an array, or a dict of them, batched):
+class FrozenPolicy:
+    """The policy's act on the env's raw observations (an array, or a dict of them, batched):
     the run's masked entries zeroed, its Box parts normalised with the statistics frozen now,
     the deterministic action (the mean, or the argmax), clipped to a Box's bounds or shifted by
     an integer space's ``start``. With a ``generator`` the action is sampled instead."""
@@ -111,10 +111,10 @@ class ActorStep:
 
     def actor(self, obs, state: tf.Tensor) -> tuple[tf.Tensor, tf.Tensor]:
         """The actor alone, from its own state (B, actor.state_size) -> (action, next actor state)."""
-        params, next_state = self.policy.actor_step(self.observe(obs), state)
+        params, next_state = self.policy.actor_act(self.observe(obs), state)
         return self.to_env(params), next_state
 
     def __call__(self, obs, state: tf.Tensor) -> tuple[tf.Tensor, tf.Tensor, tf.Tensor]:
         """Actor and critic, from the whole inner state (B, S) -> (action, value, next state)."""
-        params, value, next_state = self.policy.step(self.observe(obs), state)
+        params, value, next_state = self.policy.act(self.observe(obs), state)
         return self.to_env(params), value, next_state
