@@ -5,7 +5,7 @@ env, measures another policy than the one that was trained. ``FrozenPolicy`` is 
 in TensorFlow, with the checkpoint's running statistics as constants, for a batch of the env's
 raw observations; the analysis ``Agent`` and the exported SavedModel both call it. What it does
 to an observation and an action is the runner's, applied to tensors: the mask of
-``envs.make.observation_mask``, ``envs.normalizers.normalise``, and ``spaces.EnvAction``.
+``envs.make.observation_mask``, ``envs.normalizers.normalise`` and ``spaces.EnvAction.apply``.
 ``load_policy`` reads a run folder into what it needs, the env's spaces from the folder too.
 """
 
@@ -74,9 +74,7 @@ class FrozenPolicy:
         self.keep = observation_mask(policy.obs_dim, spec.mask_obs) if spec.mask_obs else None
         self.norm = {k: self._constants(obs_norm, k) for k in obs_norm.rms}
         self.clip = obs_norm.clip
-        action = EnvAction.of(policy.action.space)
-        self.bounds = action.bounds
-        self.start = None if action.start is None else np.asarray(action.start, np.int32)  # the action's dtype
+        self.env_action = EnvAction.of(policy.action.space)
 
     @staticmethod
     def _constants(obs_norm: ObsNormalizer, key: str) -> tuple[np.ndarray, np.ndarray] | None:
@@ -105,9 +103,7 @@ class FrozenPolicy:
         else:
             seed = tf.cast(self.generator.make_seeds(1)[:, 0], tf.int32)
             action = self.policy.dist(params).sample(seed=seed)
-        if self.bounds is not None:
-            return tf.clip_by_value(action, *self.bounds)
-        return action if self.start is None else action + self.start
+        return self.env_action.apply(action, tf.clip_by_value)
 
     def actor(self, obs, state: tf.Tensor) -> tuple[tf.Tensor, tf.Tensor]:
         """The actor alone, from its own state (B, actor.state_size) -> (action, next actor state)."""

@@ -173,9 +173,9 @@ def action_size(space: gym.Space) -> int:
 
 @dataclasses.dataclass(frozen=True)
 class EnvAction:
-    """What makes the policy's action the env's, decided here once for the runner (numpy,
-    ``to_env``) and the frozen step (TensorFlow, ``frozen_policy.FrozenPolicy``): a Box's clipped to
-    ``bounds``, an integer space's shifted by its ``start`` where that is not 0, else as it is."""
+    """What makes the policy's action the env's, defined here once for the runner (numpy,
+    ``to_env``) and the frozen policy (TensorFlow, ``frozen_policy.FrozenPolicy``): a Box's clipped
+    to ``bounds``, an integer space's shifted by its ``start`` where that is not 0, else as it is."""
 
     bounds: tuple[np.ndarray, np.ndarray] | None = None
     start: np.ndarray | np.integer | None = None
@@ -188,15 +188,17 @@ class EnvAction:
         start = getattr(space, "start", 0)
         return cls(start=start) if kind != "multibinary" and np.any(start) else cls()
 
+    def apply(self, action: Any, clip_by_value: Callable = np.clip) -> Any:
+        """A batch of the policy's actions -> what the env takes: in numpy or, given
+        ``tf.clip_by_value``, in TensorFlow (where ``start`` takes the action's integer dtype)."""
+        if self.bounds is not None:
+            return clip_by_value(action, *self.bounds)
+        return action if self.start is None else action + self.start
+
 
 def to_env(space: gym.Space) -> Callable[[np.ndarray], np.ndarray]:
     """The policy's actions (a batch of numpy arrays) -> what the env takes (``EnvAction``)."""
-    action = EnvAction.of(space)
-    if action.bounds is not None:
-        low, high = action.bounds
-        return lambda a: np.clip(a, low, high)
-    start = action.start
-    return (lambda a: a) if start is None else (lambda a: a + start)
+    return EnvAction.of(space).apply
 
 
 SPACE_TYPES = ("Box", "Discrete", "MultiDiscrete", "MultiBinary", "Dict", "Tuple")  # what space_to_dict writes
