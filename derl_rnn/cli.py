@@ -182,6 +182,11 @@ def _parse_resume(argv: list[str], prog: str, run_dir: str) -> tuple[TrainConfig
         step = saved_step(run_dir) if is_run(run_dir) else 0
     except ValueError as e:
         error(str(e))
+    if "envpool" in (saved.vec_backend, cfg.vec_backend) and saved.vec_backend != cfg.vec_backend:
+        error(
+            f"--vec-env {cfg.vec_env} cannot change when resuming a run that steps with {saved.vec_backend}: "
+            "envpool draws other episodes than the other backends"
+        )
     if cfg.total_steps < step:
         error(f"--total-steps {cfg.total_steps} is below the step {step} that {run_dir!r} has reached")
     return cfg, given, run_dir

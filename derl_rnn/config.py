@@ -34,12 +34,13 @@ GRADS = ("bptt", "adjoint")
 REWARDS = ("env", "cartpole-report")
 WIRINGS = ("full", "random", "ncp", "autoncp")  # ncps's (derl_rnn/cells/wiring.py)
 WIRED_KINDS = ("ltc", "ltc_synaptic", "cfc")  # the cells a wiring applies to
-# the envs derl_rnn.envs.mujoco_batch restates, and from how many envs it steps them faster than SerialEnvs
+# the backends that step the runner's envs (derl_rnn.envs.vec_env), and auto's choice among them
+VEC_ENVS = ("auto", "serial", "async", "envpool", "mujoco")
+# the envs the mujoco backend restates, and from how many envs it steps them faster than serial
 MUJOCO_BATCH_ENVS = ("InvertedPendulum-v5", "InvertedDoublePendulum-v5")
 MUJOCO_BATCH_FROM = 16
-# config.json's format, the only one read, since the others give the same kind and solver names to other
-# cells and solvers (a file without the field is format 1)
-CONFIG_FORMAT = 3
+# config.json's format, the only one read (a file without the field is format 1)
+CONFIG_FORMAT = 4
 DEFAULT_UNFOLDS = 6
 
 
@@ -187,12 +188,10 @@ class TrainConfig:
 
     alg: ClassVar[str]
     needs_critic: ClassVar[bool] = True
-    # what a resumed run may change: how long it trains, where its envs step (worker processes and
-    # gymnasium's AsyncVectorEnv give the same steps as the envs in the trainer's process) and on how
-    # many threads and which cores (the same numbers with any)
-    RESUME_MAY_CHANGE: ClassVar[tuple[str, ...]] = (
-        *("total_steps", "env_workers", "asynchronous", "mujoco_batch", "threads", "cores"),
-    )
+    # what a resumed run may change: how long it trains, where its envs step (every backend but
+    # envpool gives the same steps; cli refuses a change to or from it) and on how many threads and
+    # which cores (the same numbers with any)
+    RESUME_MAY_CHANGE: ClassVar[tuple[str, ...]] = ("total_steps", "vec_env", "threads", "cores")
     POLICY_DEFAULTS: ClassVar[dict[str, dict[str, Any]]] = {"*": {"units": 64, "lr": 3e-4, "critic": "same"}}
 
     env: str = env_field("InvertedPendulum-v5")
@@ -208,20 +207,14 @@ class TrainConfig:
     critic: str | None = critic_field()
     units: int | None = option(None, "width (MLP: two layers of it)", low=1, kind=int)
     num_envs: int = option(16, "envs in the vector env", low=1)
-    asynchronous: bool = option(False, "step each env in a subprocess of its own (gymnasium's AsyncVectorEnv)")
-    envpool: bool = option(False, "step the envs with EnvPool's C++ vector env (the envpool extra)")
-    mujoco_batch: str = option(
+    vec_env: str = option(
         "auto",
-        "step the MuJoCo cart-poles as one batch of MuJoCo data, without gymnasium's Python (the same numbers); "
-        f"auto: where it is faster ({' and '.join(MUJOCO_BATCH_ENVS)}, from {MUJOCO_BATCH_FROM} envs, "
-        "in this process, without --obs-extras or --env-wrappers)",
-        choices=("auto", "true", "false"),
-    )
-    env_workers: int = option(
-        0,
-        "step the envs in N worker processes, N groups stepping at once after one act call for all; "
-        "keep N below the usable cores, or the run warns (0 = in this process)",
-        low=0,
+        "where the envs step: serial (one after another in this process), async (each in a subprocess, "
+        "gymnasium's AsyncVectorEnv: for slow envs), envpool (EnvPool's C++ envs, the envpool extra; other "
+        "episodes for a seed), mujoco (the MuJoCo cart-poles as one batch of MuJoCo data, without gymnasium's "
+        f"Python); auto: mujoco where it is faster ({' and '.join(MUJOCO_BATCH_ENVS)}, from {MUJOCO_BATCH_FROM} "
+        "envs, without --obs-extras or --env-wrappers), else serial. All but envpool give the same numbers",
+        choices=VEC_ENVS,
     )
     threads: int = option(
         1, "TensorFlow's intra- and inter-op threads, set when the run starts (0 = one per core)", low=0
@@ -307,40 +300,23 @@ class TrainConfig:
                 f"--overlap true needs --alg ppo: {self.alg} plays one episode per env from a fresh reset for each "
                 "update, so there is no next rollout to collect during one"
             )
-        if self.env_workers > self.num_envs:
+        if self.vec_env in ("envpool", "mujoco") and self.env_wrappers:
             raise ValueError(
-                f"--env-workers {self.env_workers} is more than --num-envs {self.num_envs}; each worker steps at "
-                f"least one env: use 0 to {self.num_envs}"
+                f"--vec-env {self.vec_env} steps the env without gymnasium's wrappers; leave out --env-wrappers"
             )
-        if self.mujoco_batch == "true" and (self.envpool or self.env_workers or self.asynchronous):
-            raise ValueError(
-                "--mujoco-batch true steps the envs in this process; leave out the other ways to step them"
-            )
-        if self.mujoco_batch == "true" and self.obs_extras:
-            raise ValueError("--mujoco-batch true observes the env's own vector; leave out --obs-extras true")
-        if (self.mujoco_batch == "true" or self.envpool) and self.env_wrappers:
-            flag = "--mujoco-batch" if self.mujoco_batch == "true" else "--envpool"
-            raise ValueError(f"{flag} true steps the env without gymnasium's wrappers; leave out --env-wrappers")
         check_wrappers(self.env_wrappers)
-        if self.envpool and (self.env_workers or self.asynchronous):
-            flag = f"--env-workers {self.env_workers}" if self.env_workers else "--asynchronous true"
-            raise ValueError(f"--envpool true steps the envs on EnvPool's own threads; leave out {flag}")
-        if self.env_workers and self.asynchronous:
-            raise ValueError(
-                f"--env-workers {self.env_workers} needs --asynchronous false (it steps the envs in its own workers)"
-            )
         if self.critic == "none" and self.needs_critic:
             raise ValueError(f"--critic none is not allowed with --alg {self.alg} (it needs a value function)")
         if not isinstance(self.ode, OdeOptions):
             raise ValueError(f"ode must be OdeOptions, got {type(self.ode).__name__}")
 
     @property
-    def batches_mujoco(self) -> bool:
-        """Whether the runner's envs step as one batch of MuJoCo data (``--mujoco-batch``, auto resolved)."""
-        if self.mujoco_batch != "auto":
-            return self.mujoco_batch == "true"
-        elsewhere = self.envpool or self.env_workers or self.asynchronous or self.obs_extras or self.env_wrappers
-        return self.env in MUJOCO_BATCH_ENVS and self.num_envs >= MUJOCO_BATCH_FROM and not elsewhere
+    def vec_backend(self) -> str:
+        """The backend the runner's envs step in: ``--vec-env`` with auto resolved."""
+        if self.vec_env != "auto":
+            return self.vec_env
+        batched = self.env in MUJOCO_BATCH_ENVS and self.num_envs >= MUJOCO_BATCH_FROM
+        return "mujoco" if batched and not (self.obs_extras or self.env_wrappers) else "serial"
 
     @property
     def actor_critic(self) -> tuple[str, str]:

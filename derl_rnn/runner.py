@@ -21,9 +21,9 @@ import numpy as np
 import tensorflow as tf
 
 from derl_rnn.data import Rollout
-from derl_rnn.envs.groups import EnvGroups
 from derl_rnn.envs.normalizers import ObsNormalizer, RewardScaler
-from derl_rnn.envs.serial import EnvError, VecStep
+from derl_rnn.envs.pipeline import EnvPipeline
+from derl_rnn.envs.vec_env import EnvError
 from derl_rnn.policy import ActorCritic
 from derl_rnn.spaces import Obs, allocate, by_key, map_obs, put, to_env
 
@@ -77,16 +77,15 @@ class Runner:
 
     def __init__(
         self,
-        envs: EnvGroups,
+        envs: EnvPipeline,
         policy: ActorCritic,
         obs_norm: ObsNormalizer,
         reward_scaler: RewardScaler,
         generator: tf.random.Generator,
         *,
-        env_id: str,
         jit: bool = True,
     ):
-        self.envs, self.policy, self.env_id = envs, policy, env_id
+        self.envs, self.policy = envs, policy
         self.obs_norm, self.reward_scaler = obs_norm, reward_scaler
         self.act = policy.make_act(generator, jit=jit)
         self.value = policy.make_value()
@@ -95,35 +94,28 @@ class Runner:
         parts = policy.parts
         # a dict observation's keys in tf.nest's order, in which its leaves pass through numpy_function
         self.obs_keys = sorted(parts) if isinstance(parts, dict) else None
-        self.float_keys = [k for k, p in by_key(parts).items() if p.kind == "box"]  # what can be NaN
         # the rollout ``collect`` is collecting: the compiled loop's callback, traced once, finds it here
         self._collection: Collection | None = None
         self.loop = self._compile_loop()
 
     def reset(self, seed: int | None = None) -> None:
         obs = self.envs.reset(seed=seed)
-        self._check_finite(obs, "observation from reset()", self.float_keys)
         self.obs = self.obs_norm(obs, update=True)
         self.state = self.policy.initial_state(self.n)
 
     def _env_step(self, t, *args) -> list[np.ndarray]:
         """The envs' half of vector step ``t``, called from inside the compiled loop with the act
         step's inputs and outputs (obs as its flattened leaves, state, action, logp, value, live,
-        next state), which it stores in the collection. Each group of envs is sent its actions
-        before any is received, so groups in worker processes step at the same time. -> the next
-        observations' leaves, normalised, and done."""
+        next state), which it stores in the collection. -> the next observations' leaves,
+        normalised, and done."""
         keep_thread_state()
         c = self._collection
         try:
             k = len(self.obs_keys) if self.obs_keys else 1
             obs = dict(zip(self.obs_keys, args[:k])) if self.obs_keys else args[0]
             state, action, logp, value, live, next_state = args[k:]
-            env_action = self.to_env(action)
-            for g, (lo, hi) in enumerate(self.envs.groups):
-                self.envs.send(g, env_action[lo:hi])
-            s = VecStep.concat([self.envs.receive(g) for g in range(len(self.envs.groups))])
+            s = self.envs.step(self.to_env(action))
             done = s.terminated | s.truncated
-            self._check_step(s, done)
             ended = done & live
             c.episodes += [(float(r), int(n)) for r, n in zip(s.episode_return[ended], s.episode_length[ended])]
             if self.policy.has_critic and s.truncated.any():  # bootstrapped from after the loop
@@ -140,32 +132,6 @@ class Runner:
                 e.step = c.first_step + (int(t) + 1) * self.n  # the run's steps once this vector step is done
             c.error = e
             raise
-
-    def _check_step(self, s: VecStep, done: np.ndarray) -> None:
-        """Every number of the envs' step that the runner reads, checked before the statistics or
-        the policy see it: the observations, rewards, and where an episode ended its final
-        observation (a truncated one's value is bootstrapped from it) and its return."""
-        self._check_finite(s.obs, "observation", self.float_keys)
-        self._check_finite(s.reward, "reward", [""])
-        if done.any():
-            self._check_finite(s.final_obs, "final observation of its ended episode", self.float_keys)
-            self._check_finite(np.where(done, s.episode_return, 0.0), "episode return info['episode']['r']", [""])
-
-    def _check_finite(self, values, what: str, keys: list) -> None:
-        """An EnvError naming the env, ``what`` and the entry where one of the parts ``keys`` of the
-        (N, ...) ``values`` ('' for an observation of one part or a plain array) is NaN or infinite."""
-        for key in keys:
-            part = values[key] if key else values
-            bad = ~np.isfinite(part)
-            if bad.any():
-                env, *entry = (int(i) for i in np.argwhere(bad)[0])
-                index = ", ".join(map(str, entry))
-                where = ", ".join(filter(None, (f"part {key!r}" if key else "", f"entry {index}" if entry else "")))
-                value = part[(env, *entry)]
-                raise EnvError(
-                    f"env {env} of {self.n} ({self.env_id}) returned a non-finite {what} "
-                    f"({value}{' at ' + where if where else ''})"
-                )
 
     def _leaves(self, obs) -> list[np.ndarray]:
         return [obs[k] for k in self.obs_keys] if self.obs_keys else [obs]

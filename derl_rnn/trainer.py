@@ -21,8 +21,8 @@ from derl_rnn.cells.wiring import with_defaults
 from derl_rnn.config import TrainConfig
 from derl_rnn.cpu import use_cores, use_threads
 from derl_rnn.data import Rollout
-from derl_rnn.envs.groups import make_env_groups
 from derl_rnn.envs.normalizers import ObsNormalizer, RewardScaler
+from derl_rnn.envs.pipeline import make_training_envs
 from derl_rnn.envs.spec import EnvSpec
 from derl_rnn.files import remove_temporaries
 from derl_rnn.logger import PROGRESS, TENSORBOARD, Logger, discard_logs, read_rows
@@ -71,7 +71,7 @@ class Trainer:
         use_cores(cfg.cores)  # first: the threads TensorFlow starts with its first op inherit the cores
         use_threads(cfg.threads)  # and it fixes their number then
         keras.utils.set_random_seed(cfg.seed)
-        self.envs = make_env_groups(EnvSpec.of(cfg), cfg.num_envs)
+        self.envs = make_training_envs(EnvSpec.of(cfg), cfg.num_envs)
         cfg, self.notes = wiring_defaults(cfg, action_size(self.envs.single_action_space))
         self.cfg = cfg
         spaces = self.envs.single_observation_space, self.envs.single_action_space
@@ -85,9 +85,7 @@ class Trainer:
         # with --overlap the actor acts with a copy of the weights, one update behind
         self.overlap = Overlap(self.policy, build_policy(cfg, *spaces)) if cfg.overlap else None
         actor = self.overlap.actor if self.overlap else self.policy
-        self.runner = Runner(
-            self.envs, actor, self.obs_norm, self.reward_scaler, self.generator, env_id=cfg.env, jit=cfg.jit
-        )
+        self.runner = Runner(self.envs, actor, self.obs_norm, self.reward_scaler, self.generator, jit=cfg.jit)
         self.env_steps = self.update = 0
         self.saved_env_steps: int | None = None  # the env steps of the folder's checkpoint; None: it has none
         self.stop_signal: int | None = None  # what stopped train() early, if a signal did

@@ -1,28 +1,26 @@
-"""One gymnasium env as a run trains on it (``make_env``), and gymnasium's vector env of them.
+"""One gymnasium env as a backend steps it (``make_base_env``) and as the policy sees it (``make_env``).
 
 The user's wrappers (``--env-wrappers``) come first, around ``gym.make``'s env: with them it is
-the env the run trains on. Then ``RecordEpisodeStatistics``, so the logged episode length and
-return are always that env's own, whatever reward it trains on; then the training reward, the
-masked entries and the observation's flattening (``envs.wrappers``). Vector envs
-reset in SAME_STEP mode: every step's action is a real action, and the final observation of
-an ended episode comes in ``info["final_obs"]``.
+the env the run trains on; then a Dict or Tuple observation is flattened (``envs.wrappers``).
+The training reward, the masked entries and the extra parts (``--obs-extras``) are the training's
+view of it, applied to a vector of such envs by ``envs.pipeline`` and to one env by ``make_env``
+for evaluation. Vector envs reset in SAME_STEP mode: every step's action is a real action, and
+the final observation of an ended episode comes in ``info["final_obs"]``.
 """
 
 from __future__ import annotations
 
 import json
-import os
 from collections.abc import Callable, Sequence
-from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from gymnasium.vector import AutoresetMode, async_vector_env
+from gymnasium.vector import AutoresetMode
 
 from derl_rnn.config import REWARDS
 from derl_rnn.envs.spec import EnvSpec
 from derl_rnn.envs.user_wrappers import apply_wrappers
-from derl_rnn.envs.wrappers import CartpoleReportReward, FlatObs, PreviousActionReward
+from derl_rnn.envs.wrappers import CartpoleReportReward, Extras, FlatObs, PreviousActionReward
 from derl_rnn.spaces import action_kind, obs_parts
 
 
@@ -48,8 +46,9 @@ def check_flat_options(space: gym.Space, mask_obs: Sequence[int], drop_obs: Sequ
         raise ValueError(f"--drop-obs names parts of a Dict or Tuple observation; this env observes {space}")
 
 
-def make_env(spec: EnvSpec, render_mode: str | None = None) -> gym.Env:
-    """One wrapped env. Raises ValueError with a one-line message for bad ids or options, and for
+def make_base_env(spec: EnvSpec, render_mode: str | None = None) -> gym.Env:
+    """The env as a backend steps it: ``gym.make``'s with the user's wrappers, a Dict or Tuple
+    observation flattened. Raises ValueError with a one-line message for bad ids or options, and for
     spaces no policy can take, so that a run refuses them before it writes anything."""
     kwargs = {**spec.kwargs, **({"render_mode": render_mode} if render_mode else {})}
     try:
@@ -60,37 +59,46 @@ def make_env(spec: EnvSpec, render_mode: str | None = None) -> gym.Env:
         ) from None
     except TypeError as e:  # the env's constructor refused an argument
         raise ValueError(f"--env-kwargs '{json.dumps(spec.kwargs)}' do not fit {spec.id!r}: {e}") from None
-    env = gym.wrappers.RecordEpisodeStatistics(apply_wrappers(env, spec.wrappers, spec.id))
-    if spec.reward == "cartpole-report":
-        env = CartpoleReportReward(env, spec.control_penalty)
-    elif spec.reward != "env":
+    env = apply_wrappers(env, spec.wrappers, spec.id)
+    if spec.reward not in REWARDS:
         raise ValueError(f"unknown reward {spec.reward!r}; choose from {', '.join(REWARDS)}")
     check_flat_options(env.observation_space, spec.mask_obs, spec.drop_obs)
-    if spec.mask_obs:
-        keep = observation_mask(env.observation_space.shape[0], spec.mask_obs)
-        env = gym.wrappers.TransformObservation(env, lambda o: o * keep, env.observation_space)
     if isinstance(env.observation_space, (gym.spaces.Dict, gym.spaces.Tuple)):
         env = FlatObs(env, spec.drop_obs)
     action_kind(env.action_space)
-    if spec.obs_extras:
-        env = PreviousActionReward(env)
-    obs_parts(env.observation_space)  # refuses what no policy can encode
+    training_space(env.observation_space, env.action_space, spec)
     return env
 
 
-def _async_worker(*args: Any) -> None:
-    """Gymnasium's ``AsyncVectorEnv`` worker in a session of its own, as ``envs.workers`` starts
-    its workers: a terminal's Ctrl-C, ``timeout`` and ``kill -- -PGID`` signal the trainer's whole
-    process group, and the trainer, which stops after its update with a checkpoint, needs its
-    envs until then. It closes them, or they see it gone."""
-    os.setsid()
-    async_vector_env._async_worker(*args)
+def training_space(space: gym.Space, action_space: gym.Space, spec: EnvSpec) -> gym.Space:
+    """The observation space the policy sees of a base env's ``space``: with ``--obs-extras``, the
+    previous action and reward beside it; anything no policy can encode is refused."""
+    if spec.mask_obs:
+        observation_mask(space.shape[0], spec.mask_obs)
+    if spec.obs_extras:
+        space = Extras(space, action_space).observation_space
+    obs_parts(space)
+    return space
 
 
-def make_vec_env(spec: EnvSpec, num_envs: int, asynchronous: bool = False) -> gym.vector.VectorEnv:
-    """``num_envs`` copies of ``make_env(spec)``, auto-reset on the same step."""
+def make_env(spec: EnvSpec, render_mode: str | None = None) -> gym.Env:
+    """One env as the policy sees it, for evaluation: the base env with its episode statistics
+    (``RecordEpisodeStatistics``: the env's own return, whatever reward it trains on), the training
+    reward, the masked entries and the extras, by the functions the training's ``envs.pipeline``
+    applies to a vector of them."""
+    env = gym.wrappers.RecordEpisodeStatistics(make_base_env(spec, render_mode))
+    if spec.reward == "cartpole-report":
+        env = CartpoleReportReward(env, spec.control_penalty)
+    if spec.mask_obs:
+        keep = observation_mask(env.observation_space.shape[0], spec.mask_obs)
+        env = gym.wrappers.TransformObservation(env, lambda o: o * keep, env.observation_space)
+    if spec.obs_extras:
+        env = PreviousActionReward(env)
+    return env
+
+
+def sync_vec_env(spec: EnvSpec, num_envs: int) -> gym.vector.VectorEnv:
+    """Gymnasium's own vector env of ``num_envs`` copies of ``make_env(spec)``, auto-reset on the same
+    step: what the backends and the pipeline are checked against (``tests/test_envs.py``)."""
     make: Callable[[], gym.Env] = lambda: make_env(spec)
-    envs = [make] * num_envs
-    if asynchronous:
-        return gym.vector.AsyncVectorEnv(envs, autoreset_mode=AutoresetMode.SAME_STEP, worker=_async_worker)
-    return gym.vector.SyncVectorEnv(envs, autoreset_mode=AutoresetMode.SAME_STEP)
+    return gym.vector.SyncVectorEnv([make] * num_envs, autoreset_mode=AutoresetMode.SAME_STEP)

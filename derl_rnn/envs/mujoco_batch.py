@@ -1,4 +1,4 @@
-"""The MuJoCo cart-poles stepped as one batch, without gymnasium's Python: ``--mujoco-batch true``.
+"""The ``mujoco`` backend: the MuJoCo cart-poles stepped as one batch, without gymnasium's Python.
 
 Gymnasium steps each env through five wrappers and its own ``step`` in Python, which costs as
 much as the simulation itself for the small models of the report. Here each env is an ``MjData``
@@ -6,26 +6,29 @@ of the env's own model, stepped with ``mj_step`` (the env's frame skip), and the
 reward, termination, time limit and reset of every env are what gymnasium's env computes, with
 the same numbers bit for bit (``tests/test_envs.py``): the same reset noise from each env's own
 ``np_random`` (seeded as gymnasium seeds it), the same float64 observation, the same episode
-statistics, and ended envs reset at once, as ``SerialEnvs`` does.
+and ended envs reset at once, as ``SerialEnvs`` does.
 
 The envs it knows (``TASKS``) are those whose ``step`` it restates (``Task``); any other id is
-refused.
+refused. The numbers an env takes as arguments (the reset noise, the alive bonus) are read from
+its constructor's signature and the arguments ``gym.make`` gave it, both public; those written
+into gymnasium's ``step`` are restated here, and ``tests/test_envs.py`` fails if either changes.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import inspect
 from collections.abc import Callable
 from typing import Any
 
+import gymnasium as gym
 import mujoco
 import numpy as np
 from gymnasium.utils import seeding
 
-from derl_rnn.envs.make import make_env, observation_mask
-from derl_rnn.envs.serial import VecStep
+from derl_rnn.envs.make import make_base_env
 from derl_rnn.envs.spec import EnvSpec
-from derl_rnn.envs.wrappers import report_reward
+from derl_rnn.envs.vec_env import VecStep
 
 
 @dataclasses.dataclass(frozen=True)
@@ -39,7 +42,7 @@ class Task:
     normal_qvel_noise: bool  # the reset's qvel noise: standard normal x scale, else uniform
 
 
-def _pendulum(env: Any) -> Task:
+def _pendulum(constants: dict[str, Any]) -> Task:
     """InvertedPendulum-v5: reward 1 while the pole is within 0.2 rad and the state finite. Its
     arithmetic has no rounding, so it is done for the whole batch at once."""
 
@@ -50,9 +53,9 @@ def _pendulum(env: Any) -> Task:
     return Task(lambda d: np.concatenate([d.qpos, d.qvel]), outcome, False)
 
 
-def _double_pendulum(env: Any) -> Task:
+def _double_pendulum(constants: dict[str, Any]) -> Task:
     """InvertedDoublePendulum-v5: an alive bonus less the tip's distance and the links' speeds."""
-    healthy = env._healthy_reward
+    healthy = constants["healthy_reward"]
 
     def observe(d: mujoco.MjData) -> np.ndarray:
         return np.concatenate(
@@ -84,27 +87,35 @@ def _double_pendulum(env: Any) -> Task:
 TASKS = {"InvertedPendulum-v5": _pendulum, "InvertedDoublePendulum-v5": _double_pendulum}
 
 
+def constructor_arguments(env: gym.Env) -> dict[str, Any]:
+    """The keyword arguments ``env`` (made by ``gym.make``) was built with: its constructor's
+    defaults, and over them what ``gym.make`` passed (the registration's and the run's)."""
+    env_class = type(env.unwrapped)
+    parameters = inspect.signature(env_class.__init__).parameters.values()
+    defaults = {p.name: p.default for p in parameters if p.default is not inspect.Parameter.empty}
+    return {**defaults, **env.spec.kwargs}
+
+
 class MujocoBatchEnvs:
-    """``num_envs`` copies of ``spec.id``'s model as one group, stepped when its actions are sent."""
+    """``num_envs`` copies of ``spec.id``'s model as one batch."""
 
     def __init__(self, spec: EnvSpec, num_envs: int):
         if spec.id not in TASKS:
-            raise ValueError(f"--mujoco-batch true steps {', '.join(TASKS)}; not {spec.id!r}: use --mujoco-batch false")
-        probe = make_env(spec)  # the spaces and the checks of gymnasium's env, and its model
+            raise ValueError(f"--vec-env mujoco steps {', '.join(TASKS)}; not {spec.id!r}: use --vec-env serial")
+        probe = make_base_env(spec)  # the spaces and the checks of gymnasium's env, and its model
         self.single_observation_space, self.single_action_space = probe.observation_space, probe.action_space
         env = probe.unwrapped
-        self.model, self.frame_skip, self.noise = env.model, env.frame_skip, env._reset_noise_scale
+        self.constants = constructor_arguments(probe)
+        self.model, self.frame_skip, self.noise = env.model, env.frame_skip, self.constants["reset_noise_scale"]
         self.init_qpos, self.init_qvel = env.init_qpos, env.init_qvel
         self.max_steps = probe.spec.max_episode_steps
-        self.task = TASKS[spec.id](env)
+        self.task = TASKS[spec.id](self.constants)
         self.obs_size = probe.observation_space.shape[0]
         probe.close()
-        self.num_envs, self.groups = num_envs, [(0, num_envs)]
+        self.num_envs = num_envs
         self.datas = [mujoco.MjData(self.model) for _ in range(num_envs)]
         self.rngs: list[np.random.Generator | None] = [None] * num_envs
-        self.keep = observation_mask(self.obs_size, spec.mask_obs)
-        self.q = spec.control_penalty if spec.reward == "cartpole-report" else None
-        self.elapsed, self.ret = np.zeros(num_envs, np.int64), np.zeros(num_envs)
+        self.elapsed = np.zeros(num_envs, np.int64)
 
     def _reset(self, i: int, seed: int | None = None) -> np.ndarray:
         """Env ``i`` as gymnasium's ``reset(seed=seed)``: mj_resetData, then qpos and qvel noise."""
@@ -118,36 +129,27 @@ class MujocoBatchEnvs:
         else:
             d.qvel[:] = self.init_qvel + rng.uniform(size=self.model.nv, low=-self.noise, high=self.noise)
         mujoco.mj_forward(self.model, d)
-        self.elapsed[i], self.ret[i] = 0, 0.0
+        self.elapsed[i] = 0
         return self.task.observe(d)
 
     def reset(self, seed: int | None = None) -> np.ndarray:
-        """Env i gets seed + i (None: each its own next episode)."""
-        obs = np.stack([self._reset(i, None if seed is None else seed + i) for i in range(self.num_envs)])
-        return obs * self.keep
+        return np.stack([self._reset(i, None if seed is None else seed + i) for i in range(self.num_envs)])
 
-    def send(self, group: int, actions: np.ndarray) -> None:
+    def step(self, actions: np.ndarray) -> VecStep:
         model, skip, observe = self.model, self.frame_skip, self.task.observe
         obs = np.empty((self.num_envs, self.obs_size))
         for i, d in enumerate(self.datas):
             d.ctrl[:] = actions[i]
             mujoco.mj_step(model, d, nstep=skip)
             obs[i] = observe(d)
-        env_reward, terminated = self.task.outcome(self.datas, obs)
+        reward, terminated = self.task.outcome(self.datas, obs)
         self.elapsed += 1
-        self.ret += env_reward
         truncated = self.elapsed >= self.max_steps
-        done = terminated | truncated
         final_obs = np.zeros_like(obs)
-        ret, length = np.where(done, self.ret, 0.0), np.where(done, self.elapsed, 0)
-        for i in np.flatnonzero(done):
+        for i in np.flatnonzero(terminated | truncated):
             final_obs[i] = obs[i]
             obs[i] = self._reset(i)
-        reward = env_reward if self.q is None else report_reward(terminated, actions, self.q)
-        self._stepped = VecStep(obs * self.keep, reward, terminated, truncated, ret, length, final_obs * self.keep)
-
-    def receive(self, group: int) -> VecStep:
-        return self._stepped
+        return VecStep(obs, reward, terminated, truncated, final_obs)
 
     def close(self) -> None:
         self.datas = []

@@ -1,7 +1,7 @@
 """``EnvSpec``: which env a run trains on, how it is wrapped, and where its copies step.
 
 It is made once from the run's config and passed whole to whatever makes envs: the trainer,
-the env workers, EnvPool, evaluation, the analysis tools and the export.
+the backends, evaluation, the analysis tools and the export.
 """
 
 from __future__ import annotations
@@ -20,8 +20,7 @@ class EnvSpec:
     """One env as a run trains on it: the gymnasium id and its keyword arguments, the user's
     wrappers around it (``--env-wrappers``, as (module:Class, kwargs) pairs), the observation
     entries hidden (``mask_obs``) or parts left out (``drop_obs``), the training reward; and
-    where the runner's copies step: in this process, in ``workers`` processes, in gymnasium's
-    ``AsyncVectorEnv`` (``asynchronous``), in EnvPool, or as one batch of MuJoCo data."""
+    the backend the runner's copies step in (``vec_env``, ``auto`` resolved: ``envs.vec_env``)."""
 
     id: str
     kwargs: dict[str, Any] = dataclasses.field(default_factory=dict)
@@ -31,10 +30,7 @@ class EnvSpec:
     reward: str = "env"
     control_penalty: float = 0.2
     obs_extras: bool = False  # also observe the previous action and reward
-    workers: int = 0
-    asynchronous: bool = False
-    envpool: bool = False
-    mujoco_batch: bool = False
+    vec_env: str = "serial"
 
     @classmethod
     def of(cls, cfg: TrainConfig) -> EnvSpec:
@@ -47,10 +43,7 @@ class EnvSpec:
             cfg.reward,
             cfg.control_penalty,
             cfg.obs_extras,
-            cfg.env_workers,
-            cfg.asynchronous,
-            cfg.envpool,
-            cfg.batches_mujoco,
+            cfg.vec_backend,
         )
 
 

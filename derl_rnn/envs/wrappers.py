@@ -1,6 +1,7 @@
 """The gymnasium wrappers ``make_env`` puts around an env: the report's reward, a Dict or Tuple
-observation flattened into its leaves, and the previous action and reward as extra parts; and one
-for ``--env-wrappers``: MiniGrid with its three navigation actions."""
+observation flattened into its leaves, and the previous action and reward as extra parts (with
+``report_reward`` and ``Extras``, which ``envs.pipeline`` applies to a vector of envs); and one for
+``--env-wrappers``: MiniGrid with its three navigation actions."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from derl_rnn.spaces import flat_leaves, obs_part
+from derl_rnn.spaces import flat_leaves, map_obs, obs_part
 
 
 class CartpoleReportReward(gym.Wrapper):
@@ -73,39 +74,55 @@ class FlatObs(gym.ObservationWrapper):
         return {k: flat[k] for k in self.keys}
 
 
-class PreviousActionReward(gym.Wrapper):
-    """Adds the previous action and reward to the observation (``--obs-extras``), as memory
-    baselines commonly do: parts ``prev_action`` (in the action space) and ``prev_reward``
-    (1-d float), beside the env's own parts (a Dict's, or ``obs``). At an episode's first step
-    they hold no action (a Box's zeros, clipped to its bounds; an integer space's lowest value)
-    and 0."""
+class Extras:
+    """The previous action and reward as parts of the observation (``--obs-extras``), as memory
+    baselines commonly add them: ``prev_action`` (in the action space) and ``prev_reward`` (1-d
+    float), beside the env's own parts (a Dict's, or ``obs``). At an episode's first step they hold
+    no action (a Box's zeros, clipped to its bounds; an integer space's lowest value) and 0."""
 
-    def __init__(self, env: gym.Env):
-        super().__init__(env)
-        inner, space = env.observation_space, env.action_space
-        self.structured = isinstance(inner, gym.spaces.Dict)
-        parts = dict(inner.spaces) if self.structured else {"obs": inner}
+    def __init__(self, space: gym.Space, action_space: gym.Space):
+        self.structured = isinstance(space, gym.spaces.Dict)
+        parts = dict(space.spaces) if self.structured else {"obs": space}
         clash = sorted({"prev_action", "prev_reward"} & set(parts))
         if clash:
             raise ValueError(f"--obs-extras adds the part {clash[0]!r}, which the observation already has")
-        extras = {"prev_action": space, "prev_reward": gym.spaces.Box(-np.inf, np.inf, (1,), np.float32)}
+        extras = {"prev_action": action_space, "prev_reward": gym.spaces.Box(-np.inf, np.inf, (1,), np.float32)}
         self.observation_space = gym.spaces.Dict({**parts, **extras})
-        box = isinstance(space, gym.spaces.Box)
-        none = np.clip(0.0, space.low, space.high) if box else getattr(space, "start", 0)
-        self.no_action = np.broadcast_to(none, space.shape).astype(space.dtype)
+        box = isinstance(action_space, gym.spaces.Box)
+        none = np.clip(0.0, action_space.low, action_space.high) if box else getattr(action_space, "start", 0)
+        self.no_action = np.broadcast_to(none, action_space.shape).astype(action_space.dtype)
 
-    def _with(self, obs: Any, action: Any, reward: float) -> dict[str, Any]:
+    def add(self, obs: Any, action: np.ndarray, reward: np.ndarray, first: np.ndarray) -> dict[str, Any]:
+        """(n, ...) observations with the (n, ...) actions and (n,) rewards that led to them; where
+        ``first`` (n,) is set the observation is an episode's first, which follows none."""
+        n = len(first)
         parts = dict(obs) if self.structured else {"obs": obs}
-        action = np.asarray(action, self.env.action_space.dtype).reshape(self.no_action.shape)
-        return {**parts, "prev_action": action, "prev_reward": np.array([reward], np.float32)}
+        action = np.array(action, self.no_action.dtype).reshape(n, *self.no_action.shape)
+        action[first] = self.no_action
+        reward = np.where(first, 0.0, reward).astype(np.float32).reshape(n, 1)
+        return {**parts, "prev_action": action, "prev_reward": reward}
+
+
+class PreviousActionReward(gym.Wrapper):
+    """``Extras`` for one env."""
+
+    def __init__(self, env: gym.Env):
+        super().__init__(env)
+        self.extras = Extras(env.observation_space, env.action_space)
+        self.observation_space = self.extras.observation_space
+
+    def _with(self, obs: Any, action: Any, reward: float, first: bool) -> dict[str, Any]:
+        one = map_obs(lambda x: np.asarray(x)[None], obs)
+        added = self.extras.add(one, np.asarray(action)[None], np.array([reward]), np.array([first]))
+        return {k: v[0] for k, v in added.items()}
 
     def reset(self, **kwargs):
         obs, info = self.env.reset(**kwargs)
-        return self._with(obs, self.no_action, 0.0), info
+        return self._with(obs, self.extras.no_action, 0.0, True), info
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
-        return self._with(obs, action, reward), reward, terminated, truncated, info
+        return self._with(obs, action, reward, False), reward, terminated, truncated, info
 
 
 class NavigationActions(gym.ActionWrapper):

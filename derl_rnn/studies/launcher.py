@@ -105,7 +105,7 @@ def _local(
     def one(spec: RunSpec) -> tuple[bool, int]:
         cores = blocks.get()
         try:
-            return run_to_total(with_cpus(spec, cpus, None if spec.config.env_workers else cores), root, env)
+            return run_to_total(with_cpus(spec, cpus, None if spec.config.vec_env == "async" else cores), root, env)
         finally:
             blocks.put(cores)
 

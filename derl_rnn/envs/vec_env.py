@@ -1,0 +1,88 @@
+"""The interface every vector-env backend has: ``reset(seed) -> obs`` and ``step(actions) -> VecStep``.
+
+A backend steps ``num_envs`` copies of an env and resets an ended one at once (gymnasium's
+SAME_STEP autoreset: every step's action is a real action), returning the final observation of
+the episode that ended. It returns the env's own reward and observations; the training reward,
+the masked entries, the observation checks and the episode statistics are applied above it, once
+for every backend (``envs.pipeline``). The backends (``--vec-env``):
+
+- ``serial``: the envs stepped one after another in this process (``envs.serial``);
+- ``async``: each env in a subprocess of its own, gymnasium's ``AsyncVectorEnv`` (``envs.subprocess``);
+- ``envpool``: EnvPool's C++ envs (``envs.envpool``);
+- ``mujoco``: the MuJoCo pendulums as one batch of ``MjData`` (``envs.mujoco_batch``).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, NamedTuple, Protocol
+
+import gymnasium as gym
+import numpy as np
+
+from derl_rnn.spaces import Obs, map_obs, put
+
+if TYPE_CHECKING:
+    from derl_rnn.envs.spec import EnvSpec
+
+
+class EnvError(RuntimeError):
+    """The user's env failed: it raised, or returned what does not fit (an observation of another
+    shape than its space's, a reward that is not one number, a non-finite number). ``step`` is the
+    run's env step it failed at, where the runner knows it."""
+
+    step: int | None = None
+
+
+class VecStep(NamedTuple):
+    """What ``n`` envs return for one step of theirs. An observation is (n, ...) arrays: one, or a
+    dict of them for a Dict or Tuple space (``spaces``)."""
+
+    obs: Obs  # (n, ...) next observations: a new episode's first where one ended
+    reward: np.ndarray  # (n,) the env's own reward
+    terminated: np.ndarray  # (n,) bool
+    truncated: np.ndarray  # (n,) bool
+    final_obs: Obs  # (n, ...) the last observation of an episode that ended here, else zeros
+
+    @classmethod
+    def from_gymnasium(cls, obs, reward, terminated, truncated, info: dict) -> VecStep:
+        """A SAME_STEP-autoreset gymnasium vector env's step."""
+        final_obs = map_obs(np.zeros_like, obs)
+        for i in np.flatnonzero(terminated | truncated):
+            put(final_obs, i, info["final_obs"][i])
+        return cls(obs, reward, terminated, truncated, final_obs)
+
+
+class VecEnv(Protocol):
+    """A backend: ``num_envs`` envs of one observation and action space, stepped together."""
+
+    num_envs: int
+    single_observation_space: gym.Space
+    single_action_space: gym.Space
+
+    def reset(self, seed: int | None = None) -> Obs:
+        """Env i gets seed + i (None: each its own next episode)."""
+        ...
+
+    def step(self, actions: np.ndarray) -> VecStep: ...
+
+    def close(self) -> None: ...
+
+
+def make_backend(spec: EnvSpec, num_envs: int) -> VecEnv:
+    """``num_envs`` copies of ``spec``'s base env (``envs.make.make_base_env``), stepped by the backend
+    ``spec.vec_env`` names."""
+    if spec.vec_env == "mujoco":
+        from derl_rnn.envs.mujoco_batch import MujocoBatchEnvs
+
+        return MujocoBatchEnvs(spec, num_envs)
+    if spec.vec_env == "envpool":
+        from derl_rnn.envs.envpool import EnvPoolEnvs
+
+        return EnvPoolEnvs(spec, num_envs)
+    if spec.vec_env == "async":
+        from derl_rnn.envs.subprocess import SubprocessEnvs
+
+        return SubprocessEnvs(spec, num_envs)
+    from derl_rnn.envs.serial import SerialEnvs
+
+    return SerialEnvs(spec, num_envs)
