@@ -42,11 +42,12 @@ def test_ltc_is_the_centred_ltc_with_a_gru_critic():
     assert ReinforceConfig(policy="ltc").critic == "none"
 
 
-@pytest.mark.parametrize("fmt", [1, 2, 4, "3"])
+@pytest.mark.parametrize("fmt", [1, 2, 3, 5, "4"])
 def test_a_config_of_another_format_is_refused_naming_both(fmt):
     """Only CONFIG_FORMAT is read: in formats 1 and 2 "ltc" and --solver auto meant other cells and
-    solvers, so nothing else loads, whatever it holds."""
-    with pytest.raises(ValueError, match=rf"^config\.json is config format {fmt!r}; this derl_rnn reads format 3 only"):
+    solvers, and format 3 chose its envs' backend with four fields, so nothing else loads, whatever
+    it holds."""
+    with pytest.raises(ValueError, match=rf"^config\.json is config format {fmt!r}; this derl_rnn reads format 4 only"):
         from_dict({"format": fmt, "policy": "gru"}, source="config.json")
     assert from_dict({"format": CONFIG_FORMAT, "policy": "ltc"}).ode == PPOConfig().ode
 
@@ -60,7 +61,7 @@ def test_a_run_folder_of_another_config_format_is_refused_in_one_line(tmp_path, 
         parse_config(["--resume", str(tmp_path)])
     assert stop.value.code == 2
     (line,) = capsys.readouterr().err.strip().splitlines()[-1:]
-    assert f"{tmp_path / 'config.json'} is config format 1; this derl_rnn reads format 3 only" in line
+    assert f"{tmp_path / 'config.json'} is config format 1; this derl_rnn reads format 4 only" in line
     assert os.listdir(tmp_path) == ["config.json"]
 
 
@@ -90,28 +91,21 @@ def test_a_flat_config_json_still_loads():
         from_dict({**old, "bogus": 1})
 
 
-def test_the_mujoco_batch_is_on_where_it_is_faster_unless_told():
-    """auto: the two cart-poles from MUJOCO_BATCH_FROM envs in this process; a boolean is not one of
-    the choices."""
+def test_auto_steps_the_mujoco_batch_where_it_is_faster_and_serial_elsewhere():
+    """auto: the two cart-poles from MUJOCO_BATCH_FROM envs; another value is one of the choices."""
     from derl_rnn.config import MUJOCO_BATCH_ENVS, MUJOCO_BATCH_FROM
     from derl_rnn.envs.mujoco_batch import TASKS
 
     assert tuple(TASKS) == MUJOCO_BATCH_ENVS
     n = MUJOCO_BATCH_FROM
-    assert PPOConfig().mujoco_batch == "auto" and PPOConfig(num_envs=n).batches_mujoco
-    assert PPOConfig(env="InvertedDoublePendulum-v5", num_envs=n).batches_mujoco
-    assert parse(["--mujoco-batch", "true", "--num-envs", "1"])[0].batches_mujoco
-    for off in (
-        ["--num-envs", str(n - 1)],
-        ["--env", "CartPole-v1"],
-        ["--env-workers", "2"],
-        ["--asynchronous", "true"],
-        ["--obs-extras", "true"],
-        ["--mujoco-batch", "false"],
-    ):
-        assert not parse(["--num-envs", str(n), *off])[0].batches_mujoco, off
-    with pytest.raises(ValueError, match="--mujoco-batch False is unknown; choose from auto, true, false"):
-        from_dict({"alg": "ppo", "mujoco_batch": False})
+    assert PPOConfig().vec_env == "auto" and PPOConfig(num_envs=n).vec_backend == "mujoco"
+    assert PPOConfig(env="InvertedDoublePendulum-v5", num_envs=n).vec_backend == "mujoco"
+    assert parse(["--vec-env", "mujoco", "--num-envs", "1"])[0].vec_backend == "mujoco"
+    for off in (["--num-envs", str(n - 1)], ["--env", "CartPole-v1"], ["--obs-extras", "true"]):
+        assert parse(["--num-envs", str(n), *off])[0].vec_backend == "serial", off
+    assert parse(["--num-envs", str(n), "--vec-env", "async"])[0].vec_backend == "async"
+    with pytest.raises(ValueError, match="--vec-env 'workers' is unknown; choose from auto, serial, async, envpool, "):
+        from_dict({"alg": "ppo", "vec_env": "workers"})
 
 
 def test_each_algorithm_has_its_own_defaults():
@@ -249,7 +243,7 @@ def test_a_log_level_the_user_set_keeps_the_start_up_quiet(level):
 NO_TENSORFLOW = """
 import contextlib, io, runpy, sys
 for module in ("derl_rnn.studies.runs", "derl_rnn.studies.launcher", "derl_rnn.studies.experiment",
-               "derl_rnn.studies.search", "derl_rnn.envs.groups", "derl_rnn.envs.workers", "derl_rnn.run_folder",
+               "derl_rnn.studies.search", "derl_rnn.envs.pipeline", "derl_rnn.envs.subprocess", "derl_rnn.run_folder",
                "derl_rnn.stop_signals", "derl_rnn.analysis.curves", "derl_rnn.analysis.stats",
                "derl_rnn.analysis.failures"):
     __import__(module)

@@ -11,8 +11,8 @@ import pytest
 from derl_rnn.analysis.agent import Agent
 from derl_rnn.cli import parse_config, to_argv
 from derl_rnn.envs.make import make_env
+from derl_rnn.envs.pipeline import make_training_envs
 from derl_rnn.envs.spec import EnvSpec
-from derl_rnn.envs.workers import WorkerEnvs
 from derl_rnn.obs_encoder import ObsEncoder
 from derl_rnn.run import main
 from derl_rnn.run_folder import read_config, write_config
@@ -99,16 +99,16 @@ def test_a_wrapper_that_cannot_be_imported_or_built_is_one_line_and_nothing_is_w
     assert len(err.splitlines()) == 1 and named in err and "--env-wrappers" in err, err
 
 
-@pytest.mark.parametrize("flag", [["--mujoco-batch", "true"], ["--envpool", "true"]])
-def test_the_envs_stepped_without_gymnasium_refuse_wrappers(flag):
+@pytest.mark.parametrize("vec_env", ["mujoco", "envpool"])
+def test_the_envs_stepped_without_gymnasium_refuse_wrappers(vec_env):
     with pytest.raises(SystemExit):
-        config("--env-wrappers", json.dumps([OFFSET]), *flag)
-    assert not config("--env-wrappers", json.dumps([OFFSET])).batches_mujoco
+        config("--env-wrappers", json.dumps([OFFSET]), "--vec-env", vec_env)
+    assert config("--env-wrappers", json.dumps([OFFSET])).vec_backend == "serial"
 
 
-def test_env_workers_make_their_envs_with_the_wrappers():
-    spec = EnvSpec.of(config("--env", "CartPole-v1", "--env-wrappers", TWO, "--env-workers", "1", "--num-envs", "2"))
-    envs = WorkerEnvs(2, spec)
+def test_async_envs_are_made_with_the_wrappers():
+    spec = EnvSpec.of(config("--env", "CartPole-v1", "--env-wrappers", TWO, "--vec-env", "async", "--num-envs", "2"))
+    envs = make_training_envs(spec, 2)
     try:
         obs = envs.reset(seed=5)
     finally:

@@ -1,4 +1,4 @@
-"""EnvPool as the runner's envs: the same dynamics, rewards and episode ends as gymnasium's env
+"""EnvPool as the runner's envs, under the pipeline: the same dynamics, rewards and episode ends as gymnasium's env
 for the same actions, every stored step a real one, the truncation's final observation kept."""
 
 import gymnasium as gym
@@ -10,13 +10,15 @@ from tests.helpers import trainer
 pytest.importorskip("envpool")
 
 from derl_rnn.envs.envpool import EnvPoolEnvs  # noqa: E402
+from derl_rnn.envs.pipeline import EnvPipeline  # noqa: E402
 from derl_rnn.envs.spec import EnvSpec  # noqa: E402
 
 
 def test_steps_are_gymnasiums_for_the_same_state_and_actions():
     """Each episode's start state is copied into gymnasium's env (the cart-pole's observation is its
     whole state), then both take the same random actions: every observation, reward and end agrees."""
-    pool = EnvPoolEnvs(EnvSpec("InvertedPendulum-v5"), 2)
+    spec = EnvSpec("InvertedPendulum-v5")
+    pool = EnvPipeline(EnvPoolEnvs(spec, 2), spec)
     obs = pool.reset(seed=0)
     env = gym.make("InvertedPendulum-v5")
     env.reset(seed=0)
@@ -27,8 +29,7 @@ def test_steps_are_gymnasiums_for_the_same_state_and_actions():
         length = 0
         while True:
             action = rng.uniform(-3, 3, (2, 1))
-            pool.send(0, action)
-            got = pool.receive(0)
+            got = pool.step(action)
             want_obs, want_reward, want_term, _, _ = env.step(action[0])
             length += 1
             ended = got.terminated[0] or got.truncated[0]
@@ -44,11 +45,11 @@ def test_steps_are_gymnasiums_for_the_same_state_and_actions():
 
 
 def test_truncation_keeps_the_final_observation_and_starts_a_new_episode():
-    pool = EnvPoolEnvs(EnvSpec("InvertedPendulum-v5", mask_obs=(2,), reward="cartpole-report"), 3, max_episode_steps=4)
+    spec = EnvSpec("InvertedPendulum-v5", mask_obs=(2,), reward="cartpole-report")
+    pool = EnvPipeline(EnvPoolEnvs(spec, 3, max_episode_steps=4), spec)
     pool.reset(seed=1)
     for _ in range(4):
-        pool.send(0, np.full((3, 1), 0.5))
-        got = pool.receive(0)
+        got = pool.step(np.full((3, 1), 0.5))
     assert got.truncated.all() and not got.terminated.any()
     assert (got.episode_length == 4).all()
     np.testing.assert_allclose(got.reward, 1 - 0.2 * 0.25)  # the report's reward, 1 - q u^2
@@ -58,7 +59,7 @@ def test_truncation_keeps_the_final_observation_and_starts_a_new_episode():
 
 
 def test_the_runner_stores_only_real_steps_and_ppo_updates_on_them():
-    t = trainer("--envpool", "true", "--num-envs", "4", "--norm-obs", "false", "--total-steps", "512")
+    t = trainer("--vec-env", "envpool", "--num-envs", "4", "--norm-obs", "false", "--total-steps", "512")
     t.runner.reset(seed=0)
     rollout = t.runner.collect(60)
     done = rollout.done[:-1]

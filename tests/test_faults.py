@@ -122,10 +122,10 @@ def test_a_kill_during_a_resumes_writes_loses_nothing(copy, file):
 
 STOPS = {  # a signal, the flags of the run it stops, whether all its processes get it, its exit status
     "SIGINT": (signal.SIGINT, [], False, 130),  # SIGHUP takes the same path: below
-    "SIGTERM with an env worker": (signal.SIGTERM, ["--env-workers", "1"], False, 143),
+    "SIGTERM with async envs": (signal.SIGTERM, ["--vec-env", "async"], False, 143),
     # a terminal's Ctrl-C, timeout(1), kill -- -PGID and schedulers signal the env processes too
-    "SIGTERM to the group with an env worker": (signal.SIGTERM, ["--env-workers", "1"], True, 143),
-    "SIGINT to the group with AsyncVectorEnv": (signal.SIGINT, ["--asynchronous", "true"], True, 130),
+    "SIGTERM to the group with async envs": (signal.SIGTERM, ["--vec-env", "async"], True, 143),
+    "SIGINT to the group with async envs": (signal.SIGINT, ["--vec-env", "async"], True, 130),
 }
 
 
@@ -144,7 +144,7 @@ def test_a_stop_signal_ends_with_a_checkpoint_one_line_and_128_plus_its_number(t
     else:
         proc.send_signal(signum)
     _, err = proc.communicate(timeout=120)
-    assert proc.returncode == code and "Traceback" not in err, err  # the env worker exits quietly too
+    assert proc.returncode == code and "Traceback" not in err, err  # the env subprocesses exit quietly too
     (line,) = our_lines(err)
     step = saved_step(folder)
     assert f"interrupted at step {step:,}; its checkpoint at step {step:,} is intact" in line
@@ -438,11 +438,11 @@ CORRUPTIONS = {
     "config a list": ("config.json", lambda p: open(p, "w").write("[1, 2]")),
     "config with a bad value": (
         "config.json",
-        lambda p: open(p, "w").write('{"alg": "ppo", "format": 3, "units": -4}'),
+        lambda p: open(p, "w").write('{"alg": "ppo", "format": 4, "units": -4}'),
     ),
     "config with an unknown key": (
         "config.json",
-        lambda p: open(p, "w").write('{"alg": "ppo", "format": 3, "colour": 1}'),
+        lambda p: open(p, "w").write('{"alg": "ppo", "format": 4, "colour": 1}'),
     ),
 }
 
@@ -500,14 +500,9 @@ BAD_RUNS = [
     (["--num-envs", "0"], "--num-envs must be >= 1, got 0"),
     (["--num-envs", "1.5"], "'1.5'"),
     (["--units", "0"], "--units must be >= 1, got 0"),
-    (["--env-workers", "17"], "--env-workers 17 is more than --num-envs 16"),
-    (["--env-workers", "2", "--asynchronous", "true"], "--env-workers 2 needs --asynchronous false"),
-    (["--envpool", "true", "--env-workers", "2"], "leave out --env-workers 2"),
-    (["--envpool", "true", "--env", "tests.toy_envs:Countdown-v0"], "EnvPool"),
-    (["--mujoco-batch", "true", "--env", "CartPole-v1"], "--mujoco-batch true steps InvertedPendulum-v5"),
-    (["--mujoco-batch", "true", "--env-workers", "2"], "--mujoco-batch true steps the envs in this process"),
-    (["--mujoco-batch", "true", "--obs-extras", "true"], "leave out --obs-extras true"),
-    (["--mujoco-batch", "yes"], "--mujoco-batch 'yes' is unknown; choose from auto, true, false"),
+    (["--vec-env", "envpool", "--env", "tests.toy_envs:Countdown-v0"], "EnvPool"),
+    (["--vec-env", "mujoco", "--env", "CartPole-v1"], "--vec-env mujoco steps InvertedPendulum-v5"),
+    (["--vec-env", "workers"], "--vec-env 'workers' is unknown; choose from auto, serial, async, envpool, mujoco"),
     (["--threads", "-1"], "--threads must be >= 0, got -1"),
     (["--cores", "0-3"], "--cores '0-3' is not a comma-separated list"),
     (["--cores", "999"], "--cores 999: this process may run on cores"),

@@ -2,7 +2,6 @@
 
 import copy
 import dataclasses
-import os
 
 import numpy as np
 import pytest
@@ -79,8 +78,8 @@ def test_box_actions_are_clipped_for_the_env_but_stored_raw():
 def test_masked_observation_entries_are_zero_and_async_envs_agree():
     flags = ("--env", "tests.toy_envs:Countdown-v0", "--num-envs", "2", "--norm-obs", "false", "--mask-obs", "0")
     rollouts = []
-    for asynchronous in ("false", "true"):
-        t = trainer(*flags, "--asynchronous", asynchronous)
+    for vec_env in ("serial", "async"):
+        t = trainer(*flags, "--vec-env", vec_env)
         t.runner.reset(seed=0)
         rollouts.append(t.runner.collect(4))
         t.envs.close()
@@ -92,16 +91,16 @@ def test_masked_observation_entries_are_zero_and_async_envs_agree():
 @pytest.mark.parametrize(
     "env, where",
     [
-        ("InvertedPendulum-v5", ["--env-workers", "2"]),
-        ("tests.toy_envs:CountdownTrunc-v0", ["--env-workers", "2"]),
-        ("InvertedPendulum-v5", ["--mujoco-batch", "true"]),
+        ("InvertedPendulum-v5", ["--vec-env", "async"]),
+        ("tests.toy_envs:CountdownTrunc-v0", ["--vec-env", "async"]),
+        ("InvertedPendulum-v5", ["--vec-env", "mujoco"]),
     ],
 )
-def test_env_workers_and_the_mujoco_batch_collect_the_same_rollout_bit_for_bit(env, where):
-    """Groups of 2 and 1 envs in worker processes, or the MuJoCo batch: the same observations,
-    actions, episode ends, truncation values and episode statistics as the envs in this process."""
+def test_every_backend_collects_the_same_rollout_bit_for_bit(env, where):
+    """The envs in subprocesses, or the MuJoCo batch: the same observations, actions, episode ends,
+    truncation values and episode statistics as the envs stepped in this process."""
     rollouts = []
-    for flags in (["--env-workers", "0", "--mujoco-batch", "false"], where):
+    for flags in (["--vec-env", "serial"], where):
         t = trainer("--env", env, "--policy", "gru", "--units", "8", "--num-envs", "3", *flags)
         t.runner.reset(seed=0)
         rollouts.append([t.runner.collect(25), t.runner.collect(25)])
@@ -110,19 +109,6 @@ def test_env_workers_and_the_mujoco_batch_collect_the_same_rollout_bit_for_bit(e
     for here, there in zip(*rollouts):
         for field in dataclasses.fields(here):
             assert_equal(getattr(here, field.name), getattr(there, field.name))
-
-
-def test_a_dead_env_worker_is_an_error_that_names_it(capsys, monkeypatch):
-    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1})
-    t = trainer("--policy", "mlp", "--num-envs", "2", "--env-workers", "2")
-    # 2 workers and the trainer on 2 cores take turns: the run says so
-    assert "--env-workers 2 on 2 usable core(s)" in capsys.readouterr().err
-    t.runner.reset(seed=0)
-    t.envs.workers[1].kill()
-    with pytest.raises(ChildProcessError, match="env worker 1 of 2 died"):
-        t.runner.collect(3)
-    t.envs.close()
-    assert all(w.poll() is not None for w in t.envs.workers)  # none left behind
 
 
 def test_report_reward_trains_on_1_minus_q_u2_but_logs_the_envs_own_return():

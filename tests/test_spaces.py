@@ -1,6 +1,6 @@
 """Every observation and action space kind: each trains on a task whose reward needs that part read
 correctly (``tests/space_envs.py``), its checkpoint and its export act as the trainer's policy, the
-env workers and gymnasium's async envs give the in-process rollout, and what no policy can take is
+async backend gives the in-process rollout, and what no policy can take is
 refused with one line before anything is written."""
 
 import importlib.util
@@ -199,12 +199,11 @@ def test_images_are_stored_as_uint8_and_only_float_boxes_are_normalised():
     assert set(norm.state()) == {"pos.mean", "pos.var", "pos.count"}
 
 
-@pytest.mark.parametrize("where", [["--env-workers", "2"], ["--asynchronous", "true"]])
-def test_workers_and_async_envs_give_the_in_process_dict_rollout(where):
+def test_async_envs_give_the_in_process_dict_rollout():
     flags = [*QUICK, "--env", ENV + "CueAndSign-v0", "--drop-obs", "mission", "--policy", "gru", "--num-envs", "4"]
     rollouts = []
-    for extra in ([], where):
-        t = Trainer(config(*flags, *extra, "--total-steps", "512"), "/nonexistent")
+    for vec_env in ("serial", "async"):
+        t = Trainer(config(*flags, "--vec-env", vec_env, "--total-steps", "512"), "/nonexistent")
         t.runner.reset(seed=3)
         rollouts.append(t.runner.collect(20))
         t.envs.close()

@@ -128,9 +128,9 @@ def test_parallel_local_runs_get_cores_of_their_own_where_there_are_enough(monke
     monkeypatch.setattr(launcher.os, "sched_getaffinity", lambda pid: {0, 1})
     given = []
     monkeypatch.setattr(launcher, "run_to_total", lambda spec, root, env: given.append(spec.config.cores) or (False, 0))
-    specs = [RunSpec(f"r{i}", PPOConfig(env_workers=2 if i == 3 else 0)) for i in range(4)]
+    specs = [RunSpec(f"r{i}", PPOConfig(vec_env="async" if i == 3 else "auto")) for i in range(4)]
     launcher._local(specs, str(tmp_path), 2, None, {}, lambda *a: None)
-    assert set(given) == {"0", "1", ""} and given.count("") == 1  # the run with env workers is not pinned
+    assert set(given) == {"0", "1", ""} and given.count("") == 1  # the run with env subprocesses is not pinned
     given.clear()
     launcher._local(specs[:2], str(tmp_path), 2, 2, {}, lambda *a: None)  # 2 runs of 2 cores on 2: the OS's
     launcher._local(specs[:2], str(tmp_path), 1, None, {}, lambda *a: None)  # 1 run on 2 cores: the OS's too

@@ -135,9 +135,9 @@ def test_resume_can_extend_total_steps_but_not_change_other_flags(tmp_path, caps
     with pytest.raises(SystemExit) as stop:
         main(["--resume", str(tmp_path / "r"), "--lr", "0.1"])
     assert stop.value.code == 2 and "--lr cannot change when resuming" in capsys.readouterr().err
-    assert main(["--resume", str(tmp_path / "r"), "--total-steps", "256", "--env-workers", "2"]) == 0
+    assert main(["--resume", str(tmp_path / "r"), "--total-steps", "256", "--vec-env", "async"]) == 0
     assert [int(r["step"]) for r in rows(tmp_path / "r")] == [64, 128, 192, 256]
-    assert json.load(open(tmp_path / "r" / "config.json"))["env_workers"] == 2  # where its envs now step
+    assert json.load(open(tmp_path / "r" / "config.json"))["vec_env"] == "async"  # where its envs now step
 
 
 @pytest.mark.slow
