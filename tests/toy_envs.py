@@ -1,5 +1,7 @@
 """Tiny envs with known dynamics, registered so that ``gym.make('tests.toy_envs:Countdown-v0')`` works."""
 
+import time
+
 import gymnasium as gym
 import numpy as np
 
@@ -108,3 +110,21 @@ class Growing(Countdown):
 
 
 gym.register("Growing-v0", entry_point=Growing)
+
+
+class SlowStep(Countdown):
+    """A pure-Python env whose step burns ``ms`` milliseconds of CPU: the kind of env that steps
+    faster on other cores (``--vec-env async``) despite a pipe's round trip per step."""
+
+    def __init__(self, ms: float = 1.0):
+        super().__init__(length=200, continuous=True)
+        self.seconds = ms / 1000
+
+    def step(self, action):
+        end = time.perf_counter() + self.seconds
+        while time.perf_counter() < end:
+            pass
+        return super().step(action)
+
+
+gym.register("SlowStep-v0", entry_point=SlowStep)

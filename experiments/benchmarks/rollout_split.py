@@ -9,7 +9,7 @@ that compiles. Then that last part alone: the act step in a compiled loop of its
 as the runner's, without, and without its sampling), and a loop of empty ``numpy_function`` calls.
 
     python experiments/benchmarks/rollout_split.py --policy ltc --num-envs 16
-    python experiments/benchmarks/rollout_split.py --policy gru --num-envs 8 --extra "--mujoco-batch false"
+    python experiments/benchmarks/rollout_split.py --policy gru --num-envs 8 --extra "--vec-env serial"
 """
 
 from __future__ import annotations
