@@ -32,7 +32,7 @@ setup(
         # IQM and stratified-bootstrap intervals in the experiment tables; rliable pins arch < 8, and
         # arch 7 fails to import under pandas 3
         "stats": ["rliable>=1.2", "pandas<3"],
-        # --envpool true: EnvPool's C++ vector envs (1.2: InvertedPendulum-v5, gymnasium's step API)
+        # --vec-env envpool: EnvPool's C++ vector envs (1.2: InvertedPendulum-v5, gymnasium's step API)
         "envpool": ["envpool>=1.2"],
         # experiments/minigrid_memory.py: MiniGrid's memory task (Dict observations, 7x7 image view)
         "minigrid": ["minigrid>=3.0"],

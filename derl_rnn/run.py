@@ -52,7 +52,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     die_with_parent()
     import_tensorflow()
-    from derl_rnn.envs.serial import EnvError
+    from derl_rnn.envs.vec_env import EnvError
     from derl_rnn.run_folder import Busy, new_run_dir
     from derl_rnn.trainer import Trainer
 

@@ -219,7 +219,7 @@ def test_an_env_fault_is_the_envs_one_line_with_the_checkpoint_to_go_on_from(tmp
 
 @pytest.mark.parametrize("fault", ["nan", "nan-reward", "nan-final"])
 def test_an_envs_non_finite_number_is_stopped_before_the_statistics_see_it(fault):
-    from derl_rnn.envs.serial import EnvError
+    from derl_rnn.envs.vec_env import EnvError
     from tests.helpers import trainer
 
     env = ["--env", "tests.toy_envs:Faulty-v0", "--env-kwargs", json.dumps({"fault": fault, "at": 3})]
@@ -233,14 +233,17 @@ def test_an_envs_non_finite_number_is_stopped_before_the_statistics_see_it(fault
 
 
 def test_an_ended_episodes_non_finite_return_is_the_envs():
-    from derl_rnn.envs.serial import EnvError, VecStep
+    from derl_rnn.envs.pipeline import TrainingStep
+    from derl_rnn.envs.vec_env import EnvError
     from tests.helpers import trainer
 
     t = trainer(*TINY, "--jit", "false")
     obs, flags = np.zeros((2, 4), np.float32), np.array([False, True])
-    s = VecStep(obs, np.ones(2), flags, np.zeros(2, bool), np.array([0.0, np.inf]), np.array([0, 9]), obs)
-    with pytest.raises(EnvError, match=r"env 1 of 2 \(CartPole-v1\) returned a non-finite episode return .* \(inf\)"):
-        t.runner._check_step(s, flags)
+    s = TrainingStep(obs, np.ones(2), flags, np.zeros(2, bool), obs, np.array([0.0, np.inf]), np.array([0, 9]))
+    with pytest.raises(
+        EnvError, match=r"env 1 of 2 \(CartPole-v1\) returned a non-finite return of its ended episode \(inf\)"
+    ):
+        t.envs._check(s, flags)
 
 
 def test_a_non_finite_first_observation_is_the_envs_reset(capsys, tmp_path):

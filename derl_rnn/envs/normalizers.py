@@ -2,7 +2,7 @@
 
 ``ObsNormalizer`` and ``RewardScaler`` do what gymnasium's ``NormalizeObservation`` and
 ``NormalizeReward`` do, outside the envs, so that one set of statistics covers every env of
-the runner (in workers too) and travels with the checkpoint.
+the runner (in subprocesses too) and travels with the checkpoint.
 """
 
 from __future__ import annotations

@@ -87,7 +87,7 @@ class EnvPipeline:
         self._check_finite(s.reward, "reward", [""])
         if done.any():
             self._check_finite(s.final_obs, "final observation of its ended episode", self.float_keys)
-            self._check_finite(s.episode_return, "episode return", [""])
+            self._check_finite(s.episode_return, "return of its ended episode", [""])
 
     def _check_finite(self, values: Obs, what: str, keys: list[str]) -> None:
         """An EnvError naming the env, ``what`` and the entry where one of the parts ``keys`` of the

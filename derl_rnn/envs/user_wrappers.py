@@ -3,7 +3,7 @@
 The flag holds a JSON list whose items are ``"module:Class"`` or ``{"module:Class": {kwargs}}``, as
 RL Zoo's ``env_wrapper`` takes them; each is called as ``Class(env, **kwargs)``. They are part of
 what the run trains on: ``config.json`` records them and every maker of the env (the trainer, the
-env workers, evaluation, the export, the launcher and the search) applies them through
+env subprocesses, evaluation, the export, the launcher and the search) applies them through
 ``EnvSpec``. A wrapper that cannot be imported or built is one line naming it and why.
 """
 
