@@ -65,6 +65,19 @@ def test_a_run_folder_of_another_config_format_is_refused_in_one_line(tmp_path, 
     assert os.listdir(tmp_path) == ["config.json"]
 
 
+def test_a_resume_may_move_its_envs_between_backends_but_not_to_or_from_envpool(tmp_path, capsys):
+    """Every backend but envpool gives the same steps; EnvPool draws other episodes for a seed."""
+    for saved, given, allowed in (("serial", "async", True), ("auto", "mujoco", True), ("serial", "envpool", False)):
+        (tmp_path / "config.json").write_text(json.dumps(PPOConfig(vec_env=saved).to_dict()))
+        if allowed:
+            assert parse_config(["--resume", str(tmp_path), "--vec-env", given])[0].vec_env == given
+            continue
+        with pytest.raises(SystemExit) as stop:
+            parse_config(["--resume", str(tmp_path), "--vec-env", given])
+        assert stop.value.code == 2
+        assert "--vec-env envpool cannot change when resuming a run that steps with serial" in capsys.readouterr().err
+
+
 def test_the_python_config_equals_the_command_lines():
     assert PPOConfig(policy="ltc") == parse(["--policy", "ltc"])[0]
     assert PPOConfig(policy="ltc").ode.solver == "auto"

@@ -82,11 +82,13 @@ def training_space(space: gym.Space, action_space: gym.Space, spec: EnvSpec) -> 
 
 
 def make_env(spec: EnvSpec, render_mode: str | None = None) -> gym.Env:
-    """One env as the policy sees it, for evaluation: the base env with its episode statistics
-    (``RecordEpisodeStatistics``: the env's own return, whatever reward it trains on), the training
-    reward, the masked entries and the extras, by the functions the training's ``envs.pipeline``
-    applies to a vector of them."""
-    env = gym.wrappers.RecordEpisodeStatistics(make_base_env(spec, render_mode))
+    """One env as the policy sees it, for evaluation."""
+    return training_view(make_base_env(spec, render_mode), spec)
+
+
+def training_view(env: gym.Env, spec: EnvSpec) -> gym.Env:
+    """A base env with the training reward, the masked entries and the extras, by the functions the
+    training's ``envs.pipeline`` applies to a vector of them."""
     if spec.reward == "cartpole-report":
         env = CartpoleReportReward(env, spec.control_penalty)
     if spec.mask_obs:
@@ -98,7 +100,9 @@ def make_env(spec: EnvSpec, render_mode: str | None = None) -> gym.Env:
 
 
 def sync_vec_env(spec: EnvSpec, num_envs: int) -> gym.vector.VectorEnv:
-    """Gymnasium's own vector env of ``num_envs`` copies of ``make_env(spec)``, auto-reset on the same
-    step: what the backends and the pipeline are checked against (``tests/test_envs.py``)."""
-    make: Callable[[], gym.Env] = lambda: make_env(spec)
+    """Gymnasium's own vector env of ``num_envs`` envs as the policy sees them, each with its episode
+    statistics (``RecordEpisodeStatistics`` around the base env: the env's own return, whatever
+    reward it trains on), auto-reset on the same step: what the backends and the pipeline are
+    checked against (``tests/test_envs.py``)."""
+    make: Callable[[], gym.Env] = lambda: training_view(gym.wrappers.RecordEpisodeStatistics(make_base_env(spec)), spec)
     return gym.vector.SyncVectorEnv([make] * num_envs, autoreset_mode=AutoresetMode.SAME_STEP)
