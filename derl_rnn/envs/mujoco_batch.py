@@ -5,8 +5,8 @@ much as the simulation itself for the small models of the report. Here each env 
 of the env's own model, stepped with ``mj_step`` (the env's frame skip), and the observation,
 reward, termination, time limit and reset of every env are what gymnasium's env computes, with
 the same numbers bit for bit (``tests/test_envs.py``): the same reset noise from each env's own
-``np_random`` (seeded as gymnasium seeds it), the same float64 observation, the same episode
-and ended envs reset at once, as ``SerialEnvs`` does.
+``np_random`` (seeded as gymnasium seeds it), the same float64 observation, and ended envs
+reset at once, as ``SerialEnvs`` does.
 
 The envs it knows (``TASKS``) are those whose ``step`` it restates (``Task``); any other id is
 refused. The numbers an env takes as arguments (the reset noise, the alive bonus) are read from
