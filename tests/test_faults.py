@@ -5,6 +5,7 @@ command that goes on from there."""
 
 import contextlib
 import hashlib
+import importlib.util
 import json
 import os
 import shutil
@@ -284,6 +285,19 @@ def test_an_unknown_env_is_refused_before_tensorflow_loads(tmp_path, env, needle
     out = subprocess.run([sys.executable, "-c", code, *argv], capture_output=True, text=True, timeout=120)
     assert out.stdout.split() == ["2", "False"] and len(out.stderr.splitlines()) == 1 and needle in out.stderr, out
     assert not (tmp_path / "runs").exists()
+
+
+def test_the_python_api_names_the_package_that_registers_an_env(tmp_path):
+    """``derl_rnn.train`` reaches ``make_base_env`` without the command line's check: the same hint
+    (in a fresh process: this one may have imported minigrid, which registers the id)."""
+    if importlib.util.find_spec("minigrid") is None:
+        pytest.skip("needs the minigrid extra")
+    code = (
+        "from derl_rnn.envs.make import make_base_env; from derl_rnn.envs.spec import EnvSpec\n"
+        "try: make_base_env(EnvSpec('MiniGrid-MemoryS7-v0'))\nexcept ValueError as e: print(e)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert "give --env minigrid:MiniGrid-MemoryS7-v0" in out.stdout, out
 
 
 def test_the_export_takes_the_envs_own_dtype(tmp_path):

@@ -18,6 +18,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 
 from derl_rnn.config import REWARDS
+from derl_rnn.envs.ids import check_env_id
 from derl_rnn.envs.spec import EnvSpec
 from derl_rnn.envs.user_wrappers import apply_wrappers
 from derl_rnn.envs.wrappers import CartpoleReportReward, Extras, FlatObs, PreviousActionReward
@@ -54,6 +55,7 @@ def make_base_env(spec: EnvSpec, render_mode: str | None = None) -> gym.Env:
     try:
         env = gym.make(spec.id, **kwargs)
     except (gym.error.Error, ModuleNotFoundError, ImportError) as e:
+        check_env_id(spec.id)  # names the package that registers the id, where one is installed
         raise ValueError(
             f"unknown env {spec.id!r} ({e}); give a gymnasium id such as InvertedPendulum-v5 or 'module:EnvName-v0'"
         ) from None
