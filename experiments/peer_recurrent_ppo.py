@@ -3,8 +3,7 @@
 A reference point for derl_rnn's speed and results (issue #36, "side by side"), not part of derl_rnn:
 it needs ``sb3-contrib``, ``popgym`` and ``minigrid`` (which pull in torch and stable-baselines3),
 and these are not derl_rnn dependencies. Run it in a separate virtual environment that has them
-(torch's CPU wheel suffices: ``pip install torch --index-url https://download.pytorch.org/whl/cpu``
-first), from the repository root:
+(torch's CPU wheel suffices: install it first), from the repository root:
 
     python3 -m venv /work/peers-venv && /work/peers-venv/bin/pip install sb3-contrib popgym minigrid
     /work/peers-venv/bin/python experiments/peer_recurrent_ppo.py --task repeat-previous --seed 0
@@ -21,14 +20,12 @@ Tasks, each at the settings of a derl_rnn preset, as closely as RecurrentPPO all
   MMER as the study computes it (after every rollout the mean return of the last 20 finished
   episodes; its maximum over training) and its last value, the final mean.
 - ``minigrid-memory``: ``MiniGrid-MemoryS9-v0`` at ``--preset minigrid-memory``: a 3x3 view, the three
-  navigation actions (``NavigationActions``), the image and the direction (the mission dropped),
-  16 envs x 256 steps, 4 epochs x 8 minibatches (batch_size 512), lr 2e-4 annealed linearly to 0
-  over the preset's 2,000,896 steps (``--anneal-over``; so a shorter run follows the preset's
-  schedule for its steps), entropy 0.001, value coefficient 0.25, no reward normalisation. The
-  features: derl_rnn's small-image CNN (the 3x3 view zero-padded to 7x7, 2x2 convolutions of 16, 32
-  and 64 with a 2x2 max-pool after the first: 64 features) beside the direction's one-hot. The
-  result: the success rate (return > 0) and the mean return of the last 100 finished training
-  episodes.
+  navigation actions (``NavigationActions``), the view alone as float32 numbers (``ImgObsWrapper``,
+  ``DtypeObservation``) normalised by running statistics (``VecNormalize``, as derl_rnn's
+  ``--norm-obs``), ``MlpLstmPolicy`` on its 27 values, 16 envs x 256 steps, 4 epochs x 8 minibatches
+  (batch_size 512), a constant lr of 2e-4, entropy 0.001, the preset's value coefficient 0.5, no
+  reward normalisation. The result: the success rate (return > 0) and the mean return of the last
+  100 finished training episodes.
 
 Where RecurrentPPO differs (it cannot be set otherwise): an LSTM (it has no GRU) of the preset's
 units, the critic an LSTM of its own as derl_rnn's ``--critic same`` (its default ``shared_lstm=False``),
@@ -54,9 +51,7 @@ import torch
 from sb3_contrib import RecurrentPPO
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.monitor import Monitor
-from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
-from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize, VecTransposeImage, is_vecenv_wrapped
-from torch import nn
+from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 N_ENVS = 16
 
@@ -99,50 +94,6 @@ class NavigationActions(gym.ActionWrapper):
 
     def action(self, action):
         return action
-
-
-class DropMission(gym.ObservationWrapper):
-    """MiniGrid's observation without the mission string: the image and the direction."""
-
-    def __init__(self, env: gym.Env) -> None:
-        super().__init__(env)
-        self.observation_space = gym.spaces.Dict({k: env.observation_space[k] for k in ("direction", "image")})
-
-    def observation(self, observation: dict) -> dict:
-        return {"direction": observation["direction"], "image": observation["image"]}
-
-
-class SmallImageFeatures(BaseFeaturesExtractor):
-    """derl_rnn's small-image CNN (``derl_rnn/image_cnn.py``) on the image, zero-padded to 7x7, with
-    the other parts (one-hot or flat, as SB3 preprocesses them) beside it."""
-
-    def __init__(self, observation_space: gym.spaces.Dict) -> None:
-        # MiniGrid's image is (H, W, C); a 3x3x3 one reads to SB3 as channels first, so SB3 leaves it
-        # as it is (main() checks that) and it is permuted here
-        height, width, channels = observation_space["image"].shape
-        pad_h, pad_w = max(0, 7 - height), max(0, 7 - width)
-        cnn = nn.Sequential(
-            nn.ZeroPad2d((pad_w // 2, pad_w - pad_w // 2, pad_h // 2, pad_h - pad_h // 2)),
-            nn.Conv2d(channels, 16, 2),
-            nn.ReLU(),
-            nn.MaxPool2d(2),
-            nn.Conv2d(16, 32, 2),
-            nn.ReLU(),
-            nn.Conv2d(32, 64, 2),
-            nn.ReLU(),
-            nn.Flatten(),
-        )
-        with torch.no_grad():
-            n_image = cnn(torch.zeros(1, channels, height, width)).shape[1]
-        others = {k: s for k, s in observation_space.spaces.items() if k != "image"}
-        size = lambda s: int(s.n) if isinstance(s, gym.spaces.Discrete) else int(np.prod(s.shape))
-        n_other = sum(size(s) for s in others.values())
-        super().__init__(observation_space, n_image + n_other)
-        self.cnn, self.others = cnn, list(others)
-
-    def forward(self, observations: dict[str, torch.Tensor]) -> torch.Tensor:
-        image = observations["image"].permute(0, 3, 1, 2)  # (N, H, W, C) -> (N, C, H, W)
-        return torch.cat([self.cnn(image)] + [observations[k].flatten(1) for k in self.others], dim=1)
 
 
 class Tracker(BaseCallback):
@@ -197,6 +148,7 @@ TASKS = {
         ent_coef=0.0,
         vf_coef=0.5,
         norm_reward=True,
+        anneal=True,
         window=20,
     ),
     "minigrid-memory": dict(
@@ -208,8 +160,9 @@ TASKS = {
         n_epochs=4,
         lr=2e-4,
         ent_coef=0.001,
-        vf_coef=0.25,
+        vf_coef=0.5,
         norm_reward=False,
+        anneal=False,
         window=100,
     ),
 }
@@ -221,15 +174,17 @@ def make_env(task: str, env_id: str):
 
         return lambda: PreviousActionReward(Monitor(gym.make(env_id)))
     import minigrid  # noqa: F401  (importing it registers the MiniGrid-* envs)
+    from minigrid.wrappers import ImgObsWrapper
 
-    return lambda: DropMission(NavigationActions(Monitor(gym.make(env_id, agent_view_size=3))))
+    view = lambda: ImgObsWrapper(NavigationActions(Monitor(gym.make(env_id, agent_view_size=3))))
+    return lambda: gym.wrappers.DtypeObservation(view(), np.float32)
 
 
 def parse(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--task", choices=tuple(TASKS), required=True)
     p.add_argument("--steps", type=int, help="total env steps (default: the derl_rnn study's, 500224 / 2000896)")
-    p.add_argument("--anneal-over", type=int, help="steps over which lr falls to 0 (default: the task's budget)")
+    p.add_argument("--anneal-over", type=int, help="repeat-previous: steps over which lr falls to 0 (default: 500224)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=1, help="torch intra-op threads (default 1)")
     p.add_argument("--curve", default="", help="also write the progress after every rollout to this CSV")
@@ -246,14 +201,15 @@ def main(argv: list[str] | None = None) -> int:
     env.seed(args.seed)
     if args.task == "repeat-previous":  # derl_rnn normalises float Box parts only: not the one-hots
         env = VecNormalize(env, norm_obs=True, norm_obs_keys=["prev_reward"], norm_reward=True, gamma=0.99)
+    else:
+        env = VecNormalize(env, norm_obs=True, norm_reward=False, gamma=0.99)
     policy_kwargs = dict(lstm_hidden_size=t["units"], shared_lstm=False, enable_critic_lstm=True, net_arch=[])
-    if args.task == "minigrid-memory":
-        policy_kwargs["features_extractor_class"] = SmallImageFeatures
     lr0 = t["lr"]
     # SB3 passes the progress left of this learn(); derl_rnn anneals over the preset's budget
-    lr = lambda left: lr0 * max(0.0, 1.0 - (1.0 - left) * steps / horizon)
+    lr = (lambda left: lr0 * max(0.0, 1.0 - (1.0 - left) * steps / horizon)) if t["anneal"] else lr0
+    policy = "MultiInputLstmPolicy" if args.task == "repeat-previous" else "MlpLstmPolicy"
     model = RecurrentPPO(
-        "MultiInputLstmPolicy",
+        policy,
         env,
         n_steps=t["n_steps"],
         batch_size=N_ENVS * t["n_steps"] // t["minibatches"],
@@ -271,7 +227,6 @@ def main(argv: list[str] | None = None) -> int:
         device="cpu",
         verbose=0,
     )
-    assert not is_vecenv_wrapped(model.get_env(), VecTransposeImage), "the CNN expects the image as (H, W, C)"
     tracker = Tracker(t["window"], args.curve)
     start = tracker.start = time.perf_counter()
     model.learn(total_timesteps=steps, callback=tracker)
@@ -285,7 +240,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"total env steps: {done}")
     print(f"learn() wall seconds: {wall:.1f}")
     print(f"steps/s: {done / wall:.1f}")
-    name = f"sb3-contrib RecurrentPPO MultiInputLstmPolicy LSTM {t['units']} {t['env_id']} seed={args.seed}"
+    name = f"sb3-contrib RecurrentPPO {policy} LSTM {t['units']} {t['env_id']} seed={args.seed}"
     rate = f"steps={done} wall_s={wall:.1f} steps_per_s={done / wall:.1f} episodes={tracker.episodes}"
     if args.task == "repeat-previous":
         mmer, final = float(np.nanmax(curve[:, 1])), float(curve[-1, 1])
