@@ -2,7 +2,7 @@
 
 The rollout is one compiled TensorFlow loop whose env step is a ``numpy_function`` back into
 Python, so neither cProfile nor TensorFlow's profiler splits it. Here timers wrap the runner's
-``_env_step`` (the Python half of each vector step) and the envs' ``send`` and ``receive``; what is
+``_env_step`` (the Python half of each vector step) and the backend's ``step``; what is
 left of the loop's time is the act step and the loop's own TensorFlow (the ``numpy_function``
 round trip, the budget and reset ops). Medians over ``--repeats`` rollouts, after a first one
 that compiles. Then that last part alone: the act step in a compiled loop of its own (with XLA,
@@ -47,8 +47,8 @@ def split(trainer: Trainer, repeats: int) -> dict[str, float]:
     methods it wraps in timers)."""
     cfg, runner = trainer.cfg, trainer.runner
     totals = dict.fromkeys(("envs", "env_step", "loop"), 0.0)
-    runner.envs.send = timed(runner.envs.send, totals, "envs")
-    runner.envs.receive = timed(runner.envs.receive, totals, "envs")
+    backend = runner.envs.backend  # the envs' own step, below the pipeline's reward, mask and checks
+    backend.step = timed(backend.step, totals, "envs")
     runner._env_step = timed(runner._env_step, totals, "env_step")
     loop = runner._compile_loop()  # traced again: the loop calls the _env_step it was traced with
     runner.loop = timed(loop, totals, "loop")
