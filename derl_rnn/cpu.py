@@ -3,7 +3,7 @@
 TensorFlow's default is a pool as wide as the machine for the work inside an op (intra-op) and
 another for ops that can run side by side (inter-op). The networks here are small: an op takes
 microseconds, less than handing it to another core and waking that core, so one thread of each
-trains as fast or faster, and leaves the other cores to env workers and parallel runs. For the
+trains as fast or faster, and leaves the other cores to env subprocesses and parallel runs. For the
 same reason a run confined to one core (``--cores``) hands work between its threads without
 waking another core; on a virtual machine, where a sleeping core wakes slowly, that is faster
 still. Results depend on neither: the same seed gives the same weights.

@@ -122,7 +122,7 @@ class SlowStep(Countdown):
 
     def step(self, action):
         end = time.perf_counter() + self.seconds
-        while time.perf_counter() < end:
+        while time.perf_counter() < end:  # busy, not asleep: a slow env holds its core
             pass
         return super().step(action)
 

@@ -38,10 +38,10 @@ def launch(
 ) -> dict[str, int]:
     """Bring every run of ``specs`` to its total -> exit status by run name (0 for runs already
     finished). Prints one line per run. ``backend`` "local": ``workers`` processes at a time,
-    each on cores of its own where together they fill the machine (``--cores``; not runs with
-    env workers, which need cores beside the trainer's); "ray": one trial of ``cpus_per_trial`` CPUs
-    (default 1) per run on the Ray cluster at ``address`` ('' = the one ``ray start`` left on
-    this machine, else a new local one; "auto"; host:port), ``workers`` unused.
+    each on cores of its own where together they fill the machine (``--cores``); "ray": one
+    trial of ``cpus_per_trial`` CPUs (default 1) per run on the Ray cluster at ``address`` ('' =
+    the one ``ray start`` left on this machine, else a new local one; "auto"; host:port),
+    ``workers`` unused.
     ``cpus_per_trial`` also sets each run's ``--threads`` (default: the run's own) and the cores
     of a local run; ``env`` adds to each run's environment."""
     if backend not in BACKENDS:
