@@ -19,7 +19,9 @@ def train(cfg: TrainConfig, resume: str = "") -> str:
     -> its run folder. The Python twin of ``python -m derl_rnn.run``; raises ValueError on bad input.
 
     TensorFlow loads on the first call, not on ``import derl_rnn``, and as quietly as on the command
-    line (``TF_CPP_MIN_LOG_LEVEL=0`` shows its start-up lines)."""
+    line (``TF_CPP_MIN_LOG_LEVEL=0`` shows its start-up lines). A later call whose settings differ at
+    most in the seed, the budget and the folder reuses what an earlier one compiled, and computes
+    the same numbers (``derl_rnn.warm``)."""
     from derl_rnn.quiet import import_tensorflow
 
     import_tensorflow()
@@ -29,5 +31,5 @@ def train(cfg: TrainConfig, resume: str = "") -> str:
     if resume:
         cfg = dataclasses.replace(run_folder.read_config(resume), total_steps=cfg.total_steps)
     run_dir = resume or run_folder.new_run_dir(cfg)
-    Trainer(cfg, run_dir, resume=bool(resume)).train()
+    Trainer(cfg, run_dir, resume=bool(resume), reuse_compiled=True).train()
     return run_dir

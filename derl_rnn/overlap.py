@@ -43,7 +43,7 @@ class Overlap:
             if a.shape != b.shape:
                 raise ValueError(f"the actor's copy does not match the policy: {a.path} {a.shape}, {b.path} {b.shape}")
         self.sync = tf.function(lambda: [a.assign(b) for a, b in pairs], autograph=False)
-        self.pool = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="learner")
+        self.pool: concurrent.futures.ThreadPoolExecutor | None = None  # the learner's thread, while a run has it
         self.pending: Rollout | None = None
 
     def run(
@@ -54,6 +54,8 @@ class Overlap:
         what ``collect`` returned is ``pending``. An exception on either side is raised once both
         have stopped."""
         self.sync()
+        if self.pool is None:
+            self.pool = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="learner")
         learning = self.pool.submit(timed, learn)
         try:
             self.pending, rollout_s = timed(collect)
@@ -64,4 +66,8 @@ class Overlap:
         return metrics, rollout_s, update_s
 
     def close(self) -> None:
-        self.pool.shutdown()
+        """End the learner's thread (a later ``run`` starts another) and forget the pending rollout."""
+        if self.pool is not None:
+            self.pool.shutdown()
+            self.pool = None
+        self.pending = None

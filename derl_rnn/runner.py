@@ -85,18 +85,24 @@ class Runner:
         *,
         jit: bool = True,
     ):
-        self.envs, self.policy = envs, policy
-        self.obs_norm, self.reward_scaler = obs_norm, reward_scaler
+        self.policy, self.n = policy, envs.num_envs
+        self.attach(envs, obs_norm, reward_scaler)
         self.act = policy.make_act(generator, jit=jit)
         self.value = policy.make_value()
-        self.n = envs.num_envs
-        self.to_env = to_env(envs.single_action_space)
         parts = policy.parts
         # a dict observation's keys in tf.nest's order, in which its leaves pass through numpy_function
         self.obs_keys = sorted(parts) if isinstance(parts, dict) else None
         # the rollout ``collect`` is collecting: the compiled loop's callback, traced once, finds it here
         self._collection: Collection | None = None
         self.loop = self._compile_loop()
+
+    def attach(self, envs: EnvPipeline, obs_norm: ObsNormalizer, reward_scaler: RewardScaler) -> None:
+        """Collect from ``envs`` (as many as the compiled loop's) with these normalisers: a later run
+        of a warm session (``derl_rnn.warm``) brings its own to the same compiled loop."""
+        if envs.num_envs != self.n:
+            raise ValueError(f"the runner's loop is compiled for {self.n} envs, not {envs.num_envs}")
+        self.envs, self.obs_norm, self.reward_scaler = envs, obs_norm, reward_scaler
+        self.to_env = to_env(envs.single_action_space)
 
     def reset(self, seed: int | None = None) -> None:
         obs = self.envs.reset(seed=seed)

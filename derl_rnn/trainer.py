@@ -10,11 +10,12 @@ import shutil
 import sys
 import time
 
+import gymnasium as gym
 import keras
 import numpy as np
 import tensorflow as tf
 
-from derl_rnn import checkpoint, run_folder
+from derl_rnn import checkpoint, run_folder, warm
 from derl_rnn.algs.ppo import PPO
 from derl_rnn.algs.reinforce import Reinforce
 from derl_rnn.cells.wiring import with_defaults
@@ -27,7 +28,7 @@ from derl_rnn.envs.spec import EnvSpec
 from derl_rnn.files import remove_temporaries
 from derl_rnn.logger import PROGRESS, TENSORBOARD, Logger, discard_logs, read_rows
 from derl_rnn.overlap import Overlap, timed
-from derl_rnn.policy import build_policy
+from derl_rnn.policy import ActorCritic, build_policy
 from derl_rnn.runner import Runner, check_memory
 from derl_rnn.spaces import action_size
 from derl_rnn.stop_signals import StopOnInterrupt
@@ -64,10 +65,13 @@ def wiring_defaults(cfg: TrainConfig, outputs: int) -> tuple[TrainConfig, list[s
 class Trainer:
     """Builds everything a run needs and, with ``resume``, restores the folder's checkpoint; writes
     nothing until ``train``, so bad input or a corrupt folder fails here with the folder unchanged.
-    A folder without a checkpoint (stopped before its first one) has nothing to resume: it starts over."""
+    A folder without a checkpoint (stopped before its first one) has nothing to resume: it starts over.
+    With ``reuse_compiled`` it takes the programs an earlier Trainer of the same settings compiled, and
+    leaves its own for a later one when ``train`` ends (``derl_rnn.warm``): its ``policy`` is then
+    the next such Trainer's too."""
 
-    def __init__(self, cfg: TrainConfig, run_dir: str, resume: bool = False):
-        self.cfg, self.run_dir = cfg, run_dir
+    def __init__(self, cfg: TrainConfig, run_dir: str, resume: bool = False, reuse_compiled: bool = False):
+        self.cfg, self.run_dir, self.reuse_compiled = cfg, run_dir, reuse_compiled
         use_cores(cfg.cores)  # first: the threads TensorFlow starts with its first op inherit the cores
         use_threads(cfg.threads)  # and it fixes their number then
         keras.utils.set_random_seed(cfg.seed)
@@ -75,17 +79,19 @@ class Trainer:
         cfg, self.notes = wiring_defaults(cfg, action_size(self.envs.single_action_space))
         self.cfg = cfg
         spaces = self.envs.single_observation_space, self.envs.single_action_space
-        self.policy = build_policy(cfg, *spaces)
-        check_memory(self.policy, min(cfg.steps_per_env, -(-cfg.total_steps // cfg.num_envs)), cfg.num_envs)
-        self.alg = ALGORITHMS[cfg.alg](self.policy, cfg)
-        self.obs_norm = ObsNormalizer(self.policy.parts, enabled=cfg.norm_obs)
+        fresh = build_policy(cfg, *spaces)  # the seed's initial weights, whether or not its programs are kept
+        check_memory(fresh, min(cfg.steps_per_env, -(-cfg.total_steps // cfg.num_envs)), cfg.num_envs)
+        self.obs_norm = ObsNormalizer(fresh.parts, enabled=cfg.norm_obs)
         self.reward_scaler = RewardScaler(cfg.num_envs, cfg.gamma, enabled=cfg.norm_reward)
-        self.generator = tf.random.Generator.from_seed(cfg.seed)
         self.rng = np.random.default_rng(cfg.seed)
-        # with --overlap the actor acts with a copy of the weights, one update behind
-        self.overlap = Overlap(self.policy, build_policy(cfg, *spaces)) if cfg.overlap else None
-        actor = self.overlap.actor if self.overlap else self.policy
-        self.runner = Runner(self.envs, actor, self.obs_norm, self.reward_scaler, self.generator, jit=cfg.jit)
+        self.compiled = warm.take(cfg) if reuse_compiled else None
+        if self.compiled:
+            self.compiled.restart(fresh, cfg.seed)
+            self.compiled.runner.attach(self.envs, self.obs_norm, self.reward_scaler)
+        else:
+            self.compiled = self._build(fresh, spaces)
+        self.policy, self.alg, self.generator = self.compiled.policy, self.compiled.alg, self.compiled.generator
+        self.runner, self.overlap = self.compiled.runner, self.compiled.overlap
         self.env_steps = self.update = 0
         self.saved_env_steps: int | None = None  # the env steps of the folder's checkpoint; None: it has none
         self.stop_signal: int | None = None  # what stopped train() early, if a signal did
@@ -96,6 +102,17 @@ class Trainer:
             self.restore()
             self.saved_env_steps = self.env_steps
             self.check_history()
+
+    def _build(self, policy: ActorCritic, spaces: tuple[gym.Space, gym.Space]) -> warm.Compiled:
+        """What the run compiles, built around ``policy``."""
+        cfg = self.cfg
+        alg = ALGORITHMS[cfg.alg](policy, cfg)
+        generator = tf.random.Generator.from_seed(cfg.seed)
+        # with --overlap the actor acts with a copy of the weights, one update behind
+        overlap = Overlap(policy, build_policy(cfg, *spaces)) if cfg.overlap else None
+        actor = overlap.actor if overlap else policy
+        runner = Runner(self.envs, actor, self.obs_norm, self.reward_scaler, generator, jit=cfg.jit)
+        return warm.Compiled(policy, alg, generator, runner, overlap)
 
     def save(self) -> None:
         info = {
@@ -193,6 +210,8 @@ class Trainer:
         finally:
             self.envs.close()
             lock.release()
+            if self.reuse_compiled:  # for a later run of the same settings in this process
+                warm.keep(self.cfg, self.compiled)
 
     def _prepare_folder(self) -> None:
         history = os.path.join(self.run_dir, run_folder.HISTORY)

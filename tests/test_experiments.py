@@ -174,3 +174,32 @@ def test_the_rollout_split_times_each_part_of_a_vector_step():
     t = trainer(*"--env CartPole-v1 --policy gru --units 4 --num-envs 2 --steps-per-env 8".split())
     ms = split(t, repeats=1)
     assert all(ms[k] > 0 for k in PARTS), ms
+
+
+def test_a_warm_session_stops_each_call_at_its_first_solved_row(tmp_path, monkeypatch):
+    """experiments/benchmarks/warm_session.py: a thread watches the call's progress.csv and stops it
+    as Ctrl-C does, at the first row of a mean length of 950 (or at the limit, unsolved)."""
+    import derl_rnn
+    from derl_rnn.stop_signals import StopOnInterrupt
+    from experiments.benchmarks.warm_session import solve_once
+
+    def fake_train(cfg, lengths):  # writes its rows, then trains until it is asked to stop
+        os.makedirs(os.path.join(cfg.logdir, cfg.run_name))
+        with StopOnInterrupt() as stop, open(os.path.join(cfg.logdir, cfg.run_name, "progress.csv"), "w") as f:
+            f.write("step,time,episode_length\n")
+            for step, length in enumerate(lengths, 1):
+                f.write(f"{100 * step},{step / 10},{length}\n")
+            f.flush()
+            start = time.perf_counter()
+            while not stop.requested and time.perf_counter() - start < 60:
+                time.sleep(0.01)
+        assert stop.requested
+        raise KeyboardInterrupt
+
+    flags = ["--env", "CartPole-v1"]
+    monkeypatch.setattr(derl_rnn, "train", lambda cfg: fake_train(cfg, [940, 960, 990]))
+    start = time.perf_counter()
+    solve = solve_once(flags, 0, str(tmp_path), "solved", limit_s=30)
+    assert (solve.steps, solve.training_s) == (200, 0.2) and solve.seconds < time.perf_counter() - start < 20
+    monkeypatch.setattr(derl_rnn, "train", lambda cfg: fake_train(cfg, [940]))
+    assert solve_once(flags, 0, str(tmp_path), "unsolved", limit_s=1).seconds is None

@@ -74,6 +74,10 @@ class Algorithm(abc.ABC):
     def make_optimizer(self) -> keras.optimizers.Optimizer:
         """The optimizer, built by ``__init__`` over the policy's variables."""
 
+    def restart(self) -> None:  # noqa: B027 (a hook: only PPO has something to forget)
+        """Start a new run with the compiled update of this one (``derl_rnn.warm``): forget what the
+        update's driver learned of this run's batches."""
+
     @abc.abstractmethod
     def targets(self, rollout: Rollout) -> dict[str, np.ndarray]:
         """(T, N) per-step training targets (returns, advantages, ...) of a rollout."""

@@ -106,6 +106,9 @@ class PPO(Algorithm):
         super().__init__(policy, cfg)
         self.size = 0  # the largest minibatch size compiled so far
 
+    def restart(self) -> None:
+        self.size = 0
+
     def make_optimizer(self) -> keras.optimizers.Optimizer:
         return keras.optimizers.Adam(self.cfg.lr, epsilon=self.cfg.adam_eps, name="adam")  # named: checkpoint keys
 

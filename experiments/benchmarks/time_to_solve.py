@@ -1,5 +1,6 @@
 """Time to solve the cart-pole as a user feels it: process wall time from the command to the first
-mean episode length >= 950, with a cold and a warm XLA cache, beside SB3's peers.
+mean episode length >= 950, with a cold and a warm XLA cache, and in a warm session
+(``derl_rnn.train`` called again in one process: ``warm_session.py``), beside SB3's peers.
 
 Each run is ``python -m derl_rnn.run SETTING --seed S`` started by this script, which watches its
 ``progress.csv`` and stops it at the first row whose ``episode_length`` (the mean of the last 20 ended
@@ -48,7 +49,9 @@ SETTINGS: dict[str, list[str]] = {
     "gru-report": [*REPORT, "--policy", "gru"],
     "ltc-report": [*REPORT, "--policy", "ltc_report", "--units", "16"],
 }
-CACHES = ("cold", "warm")  # in this order: the cold run fills the folder that the warm run reads
+# in this order: the cold run fills the folder that the warm run reads; "session" is the later calls of
+# derl_rnn.train in one process (warm_session.py), a column of its own beside "from the command"
+CACHES = ("cold", "warm", "session")
 PEERS = ("sb3-ppo", "sb3-recurrent-ppo")  # peer_time_to_solve.py --algo, beside this script
 
 
@@ -97,6 +100,17 @@ def peer_command(python: str, algo: str, seed: int, run_dir: str) -> list[str]:
     return [python, script, "--algo", algo, "--seed", str(seed), "--run-dir", run_dir]
 
 
+def in_one_session(setting: str, seeds: int, root: str, limit_s: float) -> list[Solve]:
+    """``warm_session.py``'s later calls of ``setting`` in one process, one per seed."""
+    script = os.path.join(os.path.dirname(os.path.abspath(__file__)), "warm_session.py")
+    command = [sys.executable, script, setting, "--seeds", str(seeds), "--root", root, "--limit", str(limit_s)]
+    subprocess.run(command, env=_own_env(), check=True)
+    table = read_rows(os.path.join(root, f"session-{setting}.csv"))
+    cell = lambda r, k, kind: kind(float(r[k])) if r[k] else None  # noqa: E731
+    later = [r for r in table if int(r["seed"]) < seeds]  # not the first call, which compiles
+    return [Solve(cell(r, "seconds", float), cell(r, "training_s", float), cell(r, "steps", int)) for r in later]
+
+
 def summary(label: str, cache: str, solves: list[Solve]) -> tuple:
     hit = [s for s in solves if s.seconds is not None]
     seconds = [s.seconds for s in hit]
@@ -118,6 +132,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--settings", type=names([*SETTINGS, *PEERS]), help="what to time ('' = all; peers with --peers)")
     p.add_argument("--seeds", type=positive_int, default=5, help="seeds per setting (and cache)")
     p.add_argument("--peers", default="", help="python of a venv with sb3-contrib, for SB3's peers")
+    p.add_argument("--caches", type=names(CACHES), default=list(CACHES), help="cold, warm (from the command), session")
     p.add_argument("--limit", type=positive_int, default=900, help="seconds a run may take to solve")
     p.add_argument("--root", default=os.path.join("runs", "time_to_solve"), help="folder of the runs and table")
     p.checks.append(_peers_given)
@@ -126,12 +141,14 @@ def main(argv: list[str] | None = None) -> int:
     os.makedirs(args.root, exist_ok=True)
     rows = []
     for setting in settings:
-        caches = ("-",) if setting in PEERS else CACHES
+        caches = ("-",) if setting in PEERS else [c for c in CACHES if c in args.caches]
         solves: dict[str, list[Solve]] = {cache: [] for cache in caches}
+        if "session" in solves:
+            solves["session"] = in_one_session(setting, args.seeds, args.root, args.limit)
         for seed in range(args.seeds):
             cache_dir = os.path.join(args.root, "xla_cache", f"{setting}-s{seed}")
             shutil.rmtree(cache_dir, ignore_errors=True)
-            for cache in caches:
+            for cache in [c for c in caches if c != "session"]:
                 name = f"{setting}-s{seed}" + ("" if cache == "-" else f"-{cache}")
                 run_dir = os.path.join(args.root, name)
                 shutil.rmtree(run_dir, ignore_errors=True)
