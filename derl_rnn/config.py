@@ -136,9 +136,10 @@ def policy_field(default: str) -> Any:
 def critic_field() -> Any:
     return option(
         None,
-        "critic network: same (the actor's kind, own weights), none, or a policy kind "
+        "critic network: same (the actor's kind, own weights), shared (a value head on the actor's own core, "
+        "whose memory the value loss then trains too), none, or a policy kind "
         "(the default follows --policy and --alg: gru for a PPO ltc)",
-        choices=("same", "none", *POLICY_KINDS),
+        choices=("same", "shared", "none", *POLICY_KINDS),
         kind=str,
     )
 
@@ -320,7 +321,7 @@ class TrainConfig:
 
     @property
     def actor_critic(self) -> tuple[str, str]:
-        """(actor kind, critic kind) with 'same' resolved."""
+        """(actor kind, critic kind) with 'same' resolved ('shared': no network of its own)."""
         return self.policy, self.policy if self.critic == "same" else self.critic
 
     def unused_settings(self) -> dict[str, str]:

@@ -2,9 +2,10 @@
 
 The observation (any space of ``spaces``) is first encoded into one feature vector
 (``ObsEncoder``, shared by actor and critic), which the actor's and the critic's recurrent cores
-(``RecurrentCore``) read, each with its head. The policy's inner state is the actor's state
-concatenated with the critic's, flattened to shape (batch, state_size): that vector is what the
-runner stores as an extra observation at every env step and what a training sequence starts from.
+(``RecurrentCore``) read, each with its head; a ``shared`` critic is a value head on the actor's
+core. The policy's inner state is the actor's state concatenated with the critic's, flattened to
+shape (batch, state_size): that vector is what the runner stores as an extra observation at every
+env step and what a training sequence starts from.
 """
 
 from __future__ import annotations
@@ -85,7 +86,7 @@ def _check_wiring(units: int, wiring: dict) -> None:
 
 
 class ActorCritic(keras.Model):
-    """pi(a | o, h) and V(o, h); the critic may be another kind of network, or none."""
+    """pi(a | o, h) and V(o, h); the critic may be another kind of network, a head on the actor's core, or none."""
 
     def __init__(
         self,
@@ -111,11 +112,12 @@ class ActorCritic(keras.Model):
             out_dim, kernel_initializer=keras.initializers.Orthogonal(0.01), name="pi_head"
         )
         self.has_critic = critic != "none"
-        self.critic = RecurrentCore(critic, units, ode, wired(critic), name="critic") if self.has_critic else None
+        own_core = self.has_critic and critic != "shared"
+        self.critic = RecurrentCore(critic, units, ode, wired(critic), name="critic") if own_core else None
         self.v_head = keras.layers.Dense(1, name="v_head") if self.has_critic else None
         if self.action.kind == "box":
             self.log_std = self.add_weight(shape=(out_dim,), initializer="zeros", name="log_std")
-        self.state_size = self.actor.state_size + (self.critic.state_size if self.has_critic else 0)
+        self.state_size = self.actor.state_size + (self.critic.state_size if self.critic else 0)
         self._split_at = [self.actor.state_size, self.state_size - self.actor.state_size]
         # build every weight now, so optimizers and checkpoints see them all
         zeros = tf.nest.map_structure(lambda s: tf.zeros(s.shape, s.dtype), self.obs_spec(1))
@@ -182,6 +184,8 @@ class ActorCritic(keras.Model):
         params = self.pi_head(feat)
         if not self.has_critic:
             return params, tf.zeros(tf.shape(x)[:1]), sa
+        if not self.critic:  # shared: the value reads the actor's features
+            return params, self.v_head(feat)[:, 0], sa
         vfeat, sc = self.critic.advance(x, sc)
         return params, self.v_head(vfeat)[:, 0], tf.concat([sa, sc], -1)
 
@@ -189,10 +193,11 @@ class ActorCritic(keras.Model):
         """Training pass over sequences (B, L, ...) from their stored first states -> (params, values)."""
         sa, sc = tf.split(state, self._split_at, axis=-1)
         x = self.obs_encoder(obs)
-        params = self.pi_head(self.actor.unroll(x, sa))
+        feat = self.actor.unroll(x, sa)
+        params = self.pi_head(feat)
         if not self.has_critic:
             return params, tf.zeros(tf.shape(x)[:2])
-        return params, self.v_head(self.critic.unroll(x, sc))[..., 0]
+        return params, self.v_head(self.critic.unroll(x, sc) if self.critic else feat)[..., 0]
 
     def make_act(
         self, generator: tf.random.Generator, deterministic: bool = False, jit: bool = True
