@@ -65,12 +65,14 @@ def test_tiny_minigrid_memory_study_writes_its_figure_and_table(tmp_path):
     pytest.importorskip("minigrid")
     import experiments.minigrid_memory as study
 
-    # the preset's task: a 3x3 view through the padded CNN, and the navigation actions' wrapper
+    # the preset's task: a 3x3 view as numbers, and the navigation actions' wrapper
     assert study.main(["--tiny", "--root", str(tmp_path), "--policies", "GRU 256"]) == 0
     with open(tmp_path / "return.png", "rb") as f:
         assert f.read(4) == PNG
     with open(tmp_path / "summary.csv") as f:
-        assert [row[0] for row in csv.reader(f)][1:] == ["GRU 256"]
+        table = list(csv.DictReader(f))
+    assert [row["policy"] for row in table] == ["GRU 256"]
+    assert 0 <= float(table[0]["cue seen per seed"]) <= 1
     config = json.loads((tmp_path / "gru256-s0" / "config.json").read_text())
     assert (config["env"], config["env_kwargs"]) == ("minigrid:MiniGrid-MemoryS9-v0", {"agent_view_size": 3})
     with pytest.raises(SystemExit) as stop:  # a policy of the other task
