@@ -30,7 +30,8 @@ class Rollout:
     """``T`` vector steps of ``N`` envs, as the runner collected them."""
 
     obs: Obs  # (T, N, ...) observations as the policy saw them (box parts normalised), or a dict of them
-    state: np.ndarray  # (T, N, H) the policy's inner state going into each step (zeros at episode starts)
+    state: np.ndarray  # (T, N, H) the policy's inner state going into each step (zeros at episode starts, but
+    # with --reset-state false)
     action: np.ndarray  # (T, N) or (T, N, A), as sampled (not clipped)
     logp: np.ndarray  # (T, N) log-prob of the action
     value: np.ndarray  # (T, N) critic's value (zeros without a critic)

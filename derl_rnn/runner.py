@@ -73,7 +73,8 @@ class Collection:
 
 
 class Runner:
-    """Collects (T, N) rollouts. The state going into an episode's first step is always zeros."""
+    """Collects (T, N) rollouts. The state going into an episode's first step is zeros, or with
+    ``reset_state`` false the state the episode before ended with (zeros at the run's start)."""
 
     def __init__(
         self,
@@ -84,8 +85,9 @@ class Runner:
         generator: tf.random.Generator,
         *,
         jit: bool = True,
+        reset_state: bool = True,
     ):
-        self.policy, self.n = policy, envs.num_envs
+        self.policy, self.n, self.reset_state = policy, envs.num_envs, reset_state
         self.attach(envs, obs_norm, reward_scaler)
         self.act = policy.make_act(generator, jit=jit)
         self.value = policy.make_value()
@@ -180,7 +182,8 @@ class Runner:
                 done = tf.ensure_shape(done, (n,))
                 counted += tf.reduce_sum(tf.cast(live, tf.int64))
                 live = tf.where(one_episode_each, live & ~done, live)
-                next_state = tf.where(done[:, None], 0.0, next_state)
+                if self.reset_state:
+                    next_state = tf.where(done[:, None], 0.0, next_state)
                 return t + 1, next_obs, next_state, live, counted
 
             start = (tf.constant(0), obs, state, tf.ones(n, tf.bool), tf.constant(0, tf.int64))

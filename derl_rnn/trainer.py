@@ -111,7 +111,9 @@ class Trainer:
         # with --overlap the actor acts with a copy of the weights, one update behind
         overlap = Overlap(policy, build_policy(cfg, *spaces)) if cfg.overlap else None
         actor = overlap.actor if overlap else policy
-        runner = Runner(self.envs, actor, self.obs_norm, self.reward_scaler, generator, jit=cfg.jit)
+        runner = Runner(
+            self.envs, actor, self.obs_norm, self.reward_scaler, generator, jit=cfg.jit, reset_state=cfg.reset_state
+        )
         return warm.Compiled(policy, alg, generator, runner, overlap)
 
     def save(self) -> None:

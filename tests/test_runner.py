@@ -11,19 +11,11 @@ import tests.toy_envs  # noqa: F401  (registers the toy envs)
 from tests.helpers import assert_sequences_replay_the_rollout, trainer
 
 
+COUNTDOWN = ["--env", "tests.toy_envs:Countdown-v0", "--policy", "gru", "--units", "8", "--num-envs", "2"]
+
+
 def test_state_is_zero_exactly_at_episode_starts():
-    t = trainer(
-        "--env",
-        "tests.toy_envs:Countdown-v0",
-        "--policy",
-        "gru",
-        "--units",
-        "8",
-        "--num-envs",
-        "2",
-        "--norm-obs",
-        "false",
-    )
+    t = trainer(*COUNTDOWN, "--norm-obs", "false")
     t.runner.reset(seed=0)
     ro = t.runner.collect(9)
     norms = np.abs(ro.state).sum(-1)  # (T, N)
@@ -32,6 +24,16 @@ def test_state_is_zero_exactly_at_episode_starts():
     assert (norms[~starts] > 0).all()
     np.testing.assert_array_equal(ro.terminated[:, 0], np.arange(9) % 3 == 2)
     assert ro.episodes == [(3.0, 3)] * 6
+
+
+def test_without_reset_an_episode_starts_from_the_state_the_last_one_ended_with():
+    t = trainer(*COUNTDOWN, "--norm-obs", "false", "--reset-state", "false", "--seq-len", "4")
+    t.runner.reset(seed=0)
+    ro = t.runner.collect(9)
+    _, _, _, after = t.runner.act(ro.obs[2], ro.state[2])  # the state the first episodes ended with
+    np.testing.assert_allclose(ro.state[3], after.numpy(), rtol=1e-6)
+    assert (np.abs(ro.state[1:]).sum(-1) > 0).all() and not ro.state[0].any()  # zeros at the run's start only
+    assert_sequences_replay_the_rollout(t)  # training starts each sequence from the state acting had
 
 
 def test_a_rollout_is_its_own_record_the_next_collection_leaves_it_as_it_was():
