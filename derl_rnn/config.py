@@ -232,7 +232,8 @@ class TrainConfig:
     reset_state: bool = option(
         True,
         "zero the policy's inner state at every episode's start; false: carry it over from the episode before "
-        "(as the reference recurrent PPO's reset_hidden_state: False), in acting and in the stored states it trains from",
+        "(as the reference recurrent PPO's reset_hidden_state: False), in acting and in the states training "
+        "starts from",
     )
     seed: int = option(0, "seeds envs, weights, action sampling and minibatch shuffling", low=0)
     logdir: str = option("runs", "parent folder of run folders")

@@ -10,7 +10,6 @@ from numpy.testing import assert_equal
 import tests.toy_envs  # noqa: F401  (registers the toy envs)
 from tests.helpers import assert_sequences_replay_the_rollout, trainer
 
-
 COUNTDOWN = ["--env", "tests.toy_envs:Countdown-v0", "--policy", "gru", "--units", "8", "--num-envs", "2"]
 
 
