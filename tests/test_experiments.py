@@ -126,6 +126,7 @@ def test_experiment_bad_flags_exit_2_with_one_line(tmp_path, capsys):
         (time_to_solve.main, ["--settings", "ltc-fast,gru-fast"], "'gru-fast' is unknown"),
         (time_to_solve.main, ["--peers", str(tmp_path / "python")], str(tmp_path / "python")),
         (time_to_solve.main, ["--settings", "main,sb3-ppo"], "sb3-ppo needs --peers"),
+        (time_to_solve.main, ["--caches", "warm,session"], "--caches warm needs cold"),
         (popgym_memory.main, ["--envs", "RepeatPreviousHard"], "'RepeatPreviousHard' is unknown"),
     ]:
         with pytest.raises(SystemExit) as stop:

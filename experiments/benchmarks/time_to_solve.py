@@ -136,6 +136,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--limit", type=positive_int, default=900, help="seconds a run may take to solve")
     p.add_argument("--root", default=os.path.join("runs", "time_to_solve"), help="folder of the runs and table")
     p.checks.append(_peers_given)
+    p.checks.append(_cold_before_warm)
     args = p.parse_args(argv)
     settings = args.settings or [*SETTINGS, *(PEERS if args.peers else ())]
     os.makedirs(args.root, exist_ok=True)
@@ -171,6 +172,12 @@ def _peers_given(args: argparse.Namespace) -> str | None:
     peers = [s for s in args.settings or () if s in PEERS]
     if peers and not args.peers:
         return f"--settings {peers[0]} needs --peers PYTHON, a venv's python with sb3-contrib"
+    return None
+
+
+def _cold_before_warm(args: argparse.Namespace) -> str | None:
+    if "warm" in args.caches and "cold" not in args.caches:
+        return "--caches warm needs cold, whose run fills the cache that the warm run reads"
     return None
 
 
