@@ -218,6 +218,30 @@ def test_an_env_fault_is_the_envs_one_line_with_the_checkpoint_to_go_on_from(tmp
     assert "Traceback" in (folder / "error.log").read_text()
 
 
+ASYNC_FAULTS = {  # both envs fail at once, and each is in a subprocess of its own
+    "raise": "of 2 (tests.toy_envs:Faulty-v0) raised in step(): RuntimeError: the simulator lost its connection",
+    "shape": "an env of 2 (tests.toy_envs:Faulty-v0) returned an observation that does not fit its space",
+    "reward-shape": "of 2 (tests.toy_envs:Faulty-v0) returned a reward of shape (1,) (ndarray) from step()",
+    "die": "the subprocesses of envs 0, 1 of 2 (tests.toy_envs:Faulty-v0) ended (exit statuses 1, 1) in step() "
+    "without an exception",
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("fault", ASYNC_FAULTS)
+def test_an_env_fault_in_a_subprocess_is_the_envs_one_line_too(tmp_path, capsys, fault):
+    folder = tmp_path / "r"
+    env = ["--env", "tests.toy_envs:Faulty-v0", "--env-kwargs", json.dumps({"fault": fault, "at": 105})]
+    assert main(new_run(folder, 8 * STEP, *env, "--vec-env", "async")) == 1
+    err = capsys.readouterr().err
+    (line,) = [ln for ln in err.splitlines() if ln.startswith("python -m derl_rnn.run")]
+    assert ASYNC_FAULTS[fault] in line and "(at step 210; traceback in" in line, line
+    assert "Traceback" not in err and "Worker" not in err  # gymnasium's own log of it stays out
+    assert f"its checkpoint at step {3 * STEP:,} is intact" in line
+    log = (folder / "error.log").read_text()
+    assert fault not in ("raise", "reward-shape") or "in the env's subprocess:" in log
+
+
 @pytest.mark.parametrize("fault", ["nan", "nan-reward", "nan-final"])
 def test_an_envs_non_finite_number_is_stopped_before_the_statistics_see_it(fault):
     from derl_rnn.envs.vec_env import EnvError

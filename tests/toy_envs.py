@@ -1,5 +1,6 @@
 """Tiny envs with known dynamics, registered so that ``gym.make('tests.toy_envs:Countdown-v0')`` works."""
 
+import os
 import time
 
 import gymnasium as gym
@@ -60,7 +61,7 @@ class Faulty(Countdown):
     raises; returns NaN in entry 1 of its observation, an observation of 3 entries for its 2, a
     NaN reward, or a reward of shape (1,); or, on that step only, truncates its episode on a NaN
     observation (the vector env resets it, so the NaN is only in the final observation, which the
-    critic bootstraps from). ``at=0`` with ``nan-reset``: an infinity in the first observation of every
+    critic bootstraps from); or ``die``: end the process it steps in. ``at=0`` with ``nan-reset``: an infinity in the first observation of every
     episode."""
 
     def __init__(self, fault: str = "raise", at: int = 100):
@@ -89,6 +90,8 @@ class Faulty(Countdown):
                 reward = np.array([reward])
             elif self.fault == "nan-final" and self.steps == self.at:
                 obs, truncated = np.array([np.nan, 1.0], np.float32), True
+            elif self.fault == "die":  # the process it steps in ends at once, as on a segfault
+                os._exit(1)
         return obs, reward, terminated, truncated, info
 
 

@@ -14,7 +14,7 @@ for every backend (``envs.pipeline``). The backends (``--vec-env``):
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, NamedTuple, Protocol
+from typing import TYPE_CHECKING, Any, NamedTuple, Protocol
 
 import gymnasium as gym
 import numpy as np
@@ -31,6 +31,30 @@ class EnvError(RuntimeError):
     run's env step it failed at, where the runner knows it."""
 
     step: int | None = None
+
+
+def misfit_step(returned: Any) -> str | None:
+    """What in an env's ``step()`` result is not gymnasium's (obs, reward, terminated, truncated,
+    info), with a number and two flags, in the user's terms; None where it all fits."""
+    if not isinstance(returned, tuple) or len(returned) != 5:
+        what = f"{len(returned)} values" if isinstance(returned, tuple) else f"a {type(returned).__name__}"
+        return f"{what} from step(), not gymnasium's 5 (obs, reward, terminated, truncated, info)"
+    for name, value, due in zip(("reward", "terminated", "truncated"), returned[1:4], ("number", "bool", "bool")):
+        if np.ndim(value) != 0:
+            return f"a {name} of shape {np.shape(value)} ({type(value).__name__}) from step(), not one {due}"
+    return None
+
+
+def env_failure(where: str, call: str, e: Exception, returned: Any = None) -> EnvError:
+    """What the env ``where`` names (e.g. "env 1 of 8 (CartPole-v1)") raising ``e`` in ``call`` is to
+    the user: one line, and what it ``returned`` where that is what failed (not a numpy error about
+    the array it went into)."""
+    misfit = None if returned is None else misfit_step(returned)
+    if misfit:
+        return EnvError(f"{where} returned {misfit}")
+    if isinstance(e, ValueError) and "broadcast" in str(e):  # putting it in the batch: the observation's shape
+        return EnvError(f"{where} returned an observation that does not fit its space: {e}")
+    return EnvError(f"{where} raised in {call}: {type(e).__name__}: {e}")
 
 
 class VecStep(NamedTuple):
