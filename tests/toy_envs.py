@@ -61,8 +61,8 @@ class Faulty(Countdown):
     raises; returns NaN in entry 1 of its observation, an observation of 3 entries for its 2, a
     NaN reward, or a reward of shape (1,); or, on that step only, truncates its episode on a NaN
     observation (the vector env resets it, so the NaN is only in the final observation, which the
-    critic bootstraps from); or ``die``: end the process it steps in. ``at=0`` with ``nan-reset``: an infinity in the first observation of every
-    episode."""
+    critic bootstraps from); or ``die``: end the process it steps in. ``at=0`` with ``nan-reset``: an
+    infinity in the first observation of every episode."""
 
     def __init__(self, fault: str = "raise", at: int = 100):
         super().__init__(length=10)
