@@ -383,6 +383,35 @@ def test_a_killed_launcher_takes_its_run_with_it(tmp_path):
     assert steps(folder)[-1] == saved_step(folder) and temporaries(folder) == []
 
 
+@pytest.mark.slow
+def test_ctrl_c_stops_a_studys_runs_with_their_checkpoints_and_starts_no_other(tmp_path):
+    """A terminal's Ctrl-C (SIGINT to the launcher's process group): the launcher passes it to its
+    running run once, which stops after its update with a checkpoint; the queued runs do not start."""
+    script = (
+        "import argparse, sys; from derl_rnn.config import PPOConfig; from derl_rnn.studies.runs import RunSpec; "
+        "from derl_rnn.studies.experiment import train_groups; "
+        "args = argparse.Namespace(workers=1, backend='local', address='', cpus_per_trial=None); "
+        f"cfg = lambda s: PPOConfig(env='CartPole-v1', num_envs=2, steps_per_env=32, total_steps={4000 * STEP}, "
+        "seed=s); "
+        "train_groups(args, sys.argv[1], {'g': [RunSpec(f'r{s}', cfg(s)) for s in range(3)]})"
+    )
+    launcher = subprocess.Popen(
+        [sys.executable, "-c", script, str(tmp_path)], stdout=subprocess.PIPE, text=True, start_new_session=True
+    )
+    folder = tmp_path / "r0"
+    deadline = time.time() + 180
+    while time.time() < deadline and not (run_folder.is_run(str(folder)) and steps(folder)):
+        time.sleep(0.1)
+    os.killpg(launcher.pid, signal.SIGINT)
+    out, _ = launcher.communicate(timeout=120)
+    assert launcher.returncode == 130, out
+    assert "interrupted: the runs in flight stop with their checkpoints and no other starts" in out
+    assert "r0: trained, exit 130" in out and not (tmp_path / "r1").exists()
+    log = (tmp_path / "r0.log").read_text()
+    assert "Ctrl-C: stopping after this update with a checkpoint" in log and "Ctrl-C again" in log
+    assert "interrupted" in log and steps(folder)[-1] == saved_step(folder) and run_folder.holder(str(folder)) is None
+
+
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
 def test_the_second_stop_signal_stops_at_once(signum):
     with StopOnInterrupt() as stop:

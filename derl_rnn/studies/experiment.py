@@ -20,7 +20,7 @@ from derl_rnn.analysis.curves import first_reach, read_curve
 from derl_rnn.cli import Parser, positive_int
 from derl_rnn.config import OdeOptions, PPOConfig, with_preset
 from derl_rnn.studies.launcher import add_launch_flags, launch, launch_options
-from derl_rnn.studies.runs import RunSpec
+from derl_rnn.studies.runs import INTERRUPTED, RunSpec
 
 if TYPE_CHECKING:
     from derl_rnn.analysis.failures import FailureReport
@@ -121,7 +121,10 @@ def _succeeded(statuses: dict[str, int]) -> list[str]:
 def train_groups(args: argparse.Namespace, root: str, specs: Mapping[K, Sequence[RunSpec]]) -> dict[K, list[str]]:
     """Launch every run of every group (label -> runs, e.g. the seeds of one setting) ->
     label -> folders of the runs that trained to the end."""
-    statuses = launch([spec for group in specs.values() for spec in group], root, **launch_options(args))
+    try:
+        statuses = launch([spec for group in specs.values() for spec in group], root, **launch_options(args))
+    except KeyboardInterrupt:  # the launcher has said where the study stands
+        raise SystemExit(INTERRUPTED) from None
     done = set(_succeeded(statuses))
     return {label: [os.path.join(root, s.name) for s in group if s.name in done] for label, group in specs.items()}
 

@@ -21,7 +21,7 @@ from derl_rnn import run_folder
 from derl_rnn.cli import Parser, positive_int
 from derl_rnn.compile_cache import with_cache
 from derl_rnn.cpu import CAN_PIN, usable_cores
-from derl_rnn.studies.runs import RunSpec, plan, run_to_total, with_cpus
+from derl_rnn.studies.runs import STOPPING, RunSpec, plan, run_to_total, with_cpus
 
 BACKENDS = ("local", "ray")
 XLA_CACHE = "xla_cache"  # ROOT/xla_cache: XLA's compiled programs, shared by the sweep's runs
@@ -109,10 +109,29 @@ def _local(
         finally:
             blocks.put(cores)
 
-    with concurrent.futures.ThreadPoolExecutor(max(1, workers)) as pool:
-        futures = {pool.submit(one, spec): spec.name for spec in specs}
-        for done in concurrent.futures.as_completed(futures):
-            report(futures[done], *done.result())
+    pool = concurrent.futures.ThreadPoolExecutor(max(1, workers))
+    futures = {pool.submit(one, spec): spec.name for spec in specs}
+    pending = set(futures)
+    try:
+        while pending:  # woken each second: a lock's endless wait would hold Ctrl-C back until a run ends
+            finished, pending = concurrent.futures.wait(pending, timeout=1.0, return_when="FIRST_COMPLETED")
+            for done in finished:
+                report(futures[done], *done.result())
+    except KeyboardInterrupt:
+        STOPPING.set()
+        print(
+            "interrupted: the runs in flight stop with their checkpoints and no other starts; "
+            "the same command continues the study",
+            flush=True,
+        )
+        pool.shutdown(wait=True, cancel_futures=True)
+        for done in pending:
+            if not done.cancelled():
+                report(futures[done], *done.result())
+        raise
+    finally:
+        pool.shutdown(wait=True)
+        STOPPING.clear()
 
 
 def backend(text: str) -> str:

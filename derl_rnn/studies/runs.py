@@ -12,7 +12,10 @@ before it starts, so launching the same study again is always safe:
 
 A file ``ROOT/NAME.stop`` asks a running run to stop (SIGINT: it exits with its checkpoint
 intact); it is how the search prunes a trial wherever it runs, since ROOT is the one place
-that every machine of a study shares.
+that every machine of a study shares. ``STOPPING`` asks it of every run of this process at once
+(the launcher's Ctrl-C). A run has a session of its own, so that a terminal's Ctrl-C reaches the
+launcher alone, which passes it on once; a launcher killed outright takes its runs with it
+(``stop_signals.die_with_parent``).
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import threading
 from collections.abc import Mapping
 
 from derl_rnn import run_folder
@@ -62,6 +66,8 @@ def plan(spec: RunSpec, root: str) -> list[str] | None:
 
 STOP_SUFFIX = ".stop"
 RUN = [sys.executable, "-m", "derl_rnn.run"]
+STOPPING = threading.Event()  # set: every run of this process stops with its checkpoint, and none starts
+INTERRUPTED = 130  # the exit status of a run stopped by Ctrl-C (128 + SIGINT)
 
 
 def with_cpus(spec: RunSpec, cpus: int | None, cores: list[int] | None = None) -> RunSpec:
@@ -91,6 +97,8 @@ def run_to_total(spec: RunSpec, root: str, env: Mapping[str, str], where: str = 
         return False, 2
     if args is None:
         return False, 0
+    if STOPPING.is_set():  # the launcher is stopping: no new run
+        return False, INTERRUPTED
     stop = os.path.join(root, spec.name + STOP_SUFFIX)
     with contextlib.suppress(FileNotFoundError):  # an old request: this launch wants the run
         os.remove(stop)
@@ -98,11 +106,14 @@ def run_to_total(spec: RunSpec, root: str, env: Mapping[str, str], where: str = 
         log.write(f"$ python -m derl_rnn.run {' '.join(args)}{f'  # on {where}' if where else ''}\n")
         log.flush()
         run_env = {**os.environ, **env, DIE_WITH_PARENT: "1"}
-        run = subprocess.Popen([*RUN, *args], stdout=log, stderr=subprocess.STDOUT, env=run_env)
+        run = subprocess.Popen([*RUN, *args], stdout=log, stderr=subprocess.STDOUT, env=run_env, start_new_session=True)
+        told = False
         while True:
             try:
                 return args[0] == "--resume", run.wait(timeout=1)
             except subprocess.TimeoutExpired:
-                if os.path.exists(stop):
+                if os.path.exists(stop) or (STOPPING.is_set() and not told):
                     run.send_signal(signal.SIGINT)
-                    os.remove(stop)
+                    told = True
+                    with contextlib.suppress(FileNotFoundError):
+                        os.remove(stop)
