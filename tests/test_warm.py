@@ -29,7 +29,9 @@ def train(tmp_path, name: str, cfg) -> list[dict]:
     return without_wall_clock(rows(derl_rnn.train(dataclasses.replace(cfg, logdir=str(tmp_path), run_name=name))))
 
 
-@pytest.mark.parametrize("flags", [[], ["--overlap", "true"]], ids=["synchronous", "overlap"])
+@pytest.mark.parametrize(
+    "flags", [[], pytest.param(["--overlap", "true"], marks=pytest.mark.slow)], ids=["synchronous", "overlap"]
+)
 def test_a_warm_run_computes_what_a_cold_one_does(tmp_path, flags):
     warm.clear()
     cold = train(tmp_path, "cold", settings(*flags, seed=1))
