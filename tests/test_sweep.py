@@ -135,3 +135,9 @@ def test_parallel_local_runs_get_cores_of_their_own_where_there_are_enough(monke
     launcher._local(specs[:2], str(tmp_path), 2, 2, {}, lambda *a: None)  # 2 runs of 2 cores on 2: the OS's
     launcher._local(specs[:2], str(tmp_path), 1, None, {}, lambda *a: None)  # 1 run on 2 cores: the OS's too
     assert given == ["", "", "", ""]
+
+
+def test_the_launcher_names_the_signal_that_ended_a_run():
+    from derl_rnn.studies.launcher import exit_said
+
+    assert [exit_said(c) for c in (0, 130, -2, -9)] == ["exit 0", "exit 130", "killed by SIGINT", "killed by SIGKILL"]

@@ -13,6 +13,7 @@ import importlib.util
 import os
 import queue
 import re
+import signal
 import time
 from collections.abc import Callable, Mapping
 from typing import Any
@@ -70,7 +71,7 @@ def launch(
     def report(name: str, resumed: bool, code: int) -> None:
         status[name] = code
         how = "resumed" if resumed else "trained"
-        print(f"{name}: {how}, exit {code} ({time.time() - start:.0f} s; log {root}/{name}.log)", flush=True)
+        print(f"{name}: {how}, {exit_said(code)} ({time.time() - start:.0f} s; log {root}/{name}.log)", flush=True)
 
     cpus = cpus_per_trial or (1 if backend == "ray" else None)
     # XLA's compiled programs in ROOT/xla_cache: a sweep's seeds and resumes compile once
@@ -83,6 +84,14 @@ def launch(
     elif todo:
         _local(todo, root, workers, cpus, run_env, report)
     return {name: status[name] for name in names}
+
+
+def exit_said(code: int) -> str:
+    """A run's exit status as the launcher's line gives it: a negative one is the signal that ended
+    the process before its own handlers could (a stop during its start-up, before any checkpoint)."""
+    if code < 0:
+        return f"killed by {signal.Signals(-code).name}"
+    return f"exit {code}"
 
 
 def _local(
