@@ -13,6 +13,7 @@ seed, seconds from the call, training seconds, env steps; the first call's seed 
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
 import shutil
@@ -50,14 +51,13 @@ def solve_once(flags: list[str], seed: int, root: str, name: str, limit_s: float
     shutil.rmtree(os.path.join(root, name), ignore_errors=True)
     watcher = threading.Thread(target=watch, daemon=True)
     watcher.start()
-    try:
+    # the watcher's stop ends the call; one that lands after the run's end cuts the join short
+    with contextlib.suppress(KeyboardInterrupt):
         try:
             derl_rnn.train(cfg)
         finally:
             done.set()
             watcher.join()
-    except KeyboardInterrupt:  # the watcher's stop; one that lands after the run's end stops the join
-        pass
     return found[0] if found else Solve(None, None, None)
 
 
