@@ -119,7 +119,7 @@ def signatures(module: tf.Module) -> dict[str, tf.types.experimental.Polymorphic
 def export(run_dir: str, out_dir: str, onnx: bool = False) -> None:
     """Write the SavedModel (and ``model.onnx``) into ``out_dir``, which must not exist or be empty.
     Raises ValueError (one line) for bad input, before anything is written."""
-    from derl_rnn.run_folder import read_config, require_run
+    from derl_rnn.run_folder import read_config, read_spaces, require_run
 
     require_run(run_dir)
     if os.path.exists(out_dir) and not (os.path.isdir(out_dir) and not os.listdir(out_dir)):
@@ -138,10 +138,10 @@ def export(run_dir: str, out_dir: str, onnx: bool = False) -> None:
     import tensorflow as tf
 
     from derl_rnn.envs.spec import EnvSpec
-    from derl_rnn.frozen_policy import FrozenPolicy, load_policy, load_spaces
+    from derl_rnn.frozen_policy import FrozenPolicy, load_policy
 
     policy, obs_norm, _ = load_policy(run_dir)
-    obs_spec = env_obs_spec(policy.parts, load_spaces(run_dir, cfg)[0])
+    obs_spec = env_obs_spec(policy.parts, read_spaces(run_dir)[0])
     module = exported_module(FrozenPolicy(policy, obs_norm, EnvSpec.of(cfg)), obs_spec)
     parent, name = os.path.split(os.path.abspath(out_dir))
     os.makedirs(parent, exist_ok=True)

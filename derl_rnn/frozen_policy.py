@@ -15,42 +15,24 @@ from derl_rnn.quiet import import_tensorflow
 
 import_tensorflow()  # a user's script may reach TensorFlow through load_policy: without its C++ start-up lines
 
-import gymnasium as gym
 import numpy as np
 import tensorflow as tf
 
 from derl_rnn import checkpoint, run_folder
 from derl_rnn.config import TrainConfig
-from derl_rnn.envs.make import make_env, observation_mask
+from derl_rnn.envs.make import observation_mask
 from derl_rnn.envs.normalizers import ObsNormalizer, normalise
 from derl_rnn.envs.spec import EnvSpec
 from derl_rnn.policy import ActorCritic, build_policy
 from derl_rnn.spaces import EnvAction
 
 
-def load_spaces(run_dir: str, cfg: TrainConfig) -> tuple[gym.Space, gym.Space]:
-    """The (observation, action) spaces of the run's env as the run wrote them when it started,
-    without the env. A folder without ``spaces.json`` gets them from its env, built once, so that
-    it loads where its env is installed; where the env cannot be built, a ValueError (one line)
-    says both."""
-    spaces = run_folder.read_spaces(run_dir)
-    if spaces is not None:
-        return spaces
-    try:
-        env = make_env(EnvSpec.of(cfg))
-    except ValueError as e:
-        raise ValueError(f"{run_dir!r} has no {run_folder.SPACES}, and its env cannot be built: {e}") from None
-    spaces = env.observation_space, env.action_space
-    env.close()
-    return spaces
-
-
 def load_policy(run_dir: str, step: int | None = None) -> tuple[ActorCritic, ObsNormalizer, TrainConfig]:
     """A saved policy with its normalisation (the latest, or the one kept at ``step``), for evaluation
-    without the trainer, and without the env (``load_spaces``): returns (policy, obs_normalizer, config)."""
+    without the trainer, and without the env (its spaces are the folder's): returns (policy, obs_normalizer, config)."""
     run_folder.require_run(run_dir)
     cfg = run_folder.read_config(run_dir)
-    policy = build_policy(cfg, *load_spaces(run_dir, cfg))
+    policy = build_policy(cfg, *run_folder.read_spaces(run_dir))
     _, groups = checkpoint.load(run_folder.checkpoint_path(run_dir, step), policy)
     obs_norm = ObsNormalizer(policy.parts, enabled=cfg.norm_obs)
     obs_norm.load(groups.get("obs_norm", {}))  # none saved: no Box part

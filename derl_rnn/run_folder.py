@@ -136,15 +136,14 @@ def write_spaces(run_dir: str, observation_space: gym.Space, action_space: gym.S
         json.dump(values, f, indent=2)
 
 
-def read_spaces(run_dir: str) -> tuple[gym.Space, gym.Space] | None:
-    """The (observation, action) spaces ``write_spaces`` wrote, or None where the folder has none
-    (a run started by a derl_rnn that did not write them). A file that cannot be read as spaces is
-    a ValueError naming it."""
+def read_spaces(run_dir: str) -> tuple[gym.Space, gym.Space]:
+    """The (observation, action) spaces ``write_spaces`` wrote when the run started. A folder
+    without the file, or a file that cannot be read as spaces, is a ValueError naming it."""
     from derl_rnn.spaces import space_from_dict
 
     path = os.path.join(run_dir, SPACES)
     if not os.path.isfile(path):
-        return None
+        raise ValueError(f"{run_dir!r} has no {SPACES} (every start of a run writes it: --resume the run to write it again)")
     try:
         with open(path) as f:
             values = json.load(f)

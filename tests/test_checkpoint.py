@@ -190,20 +190,14 @@ def test_a_space_no_run_holds_is_refused_by_name(tmp_path):
         run_folder.read_spaces(str(tmp_path))
 
 
-def test_a_folder_without_spaces_builds_its_env_once_and_says_so_where_it_cannot(tmp_path):
-    """A run of a derl_rnn that wrote no spaces.json still loads where its env can be built."""
+def test_a_folder_without_its_spaces_is_refused_in_one_line(tmp_path):
+    """The policy is built from the spaces the run wrote when it started, never from its env."""
     run_dir = saved_run(tmp_path / "r", *TINY, "--policy", "gru")
-    written = load_policy(run_dir)[0]
     os.remove(os.path.join(run_dir, run_folder.SPACES))
-    built = load_policy(run_dir)[0]
-    assert built.parts == written.parts and built.action.space == written.action.space
-    assert all(np.array_equal(a.numpy(), b.numpy()) for a, b in zip(built.weights, written.weights))
-    values = json.loads((tmp_path / "r" / run_folder.CONFIG).read_text())
-    (tmp_path / "r" / run_folder.CONFIG).write_text(json.dumps({**values, "env": "tests.no_such_module:Env-v0"}))
     with pytest.raises(ValueError) as refused:
         load_policy(run_dir)
     line = str(refused.value)
-    assert line.startswith(f"{run_dir!r} has no spaces.json, and its env cannot be built: unknown env"), line
+    assert line.startswith(f"{run_dir!r} has no spaces.json (every start of a run writes it"), line
     assert len(line.splitlines()) == 1
 
 
