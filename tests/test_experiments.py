@@ -206,3 +206,45 @@ def test_a_warm_session_stops_each_call_at_its_first_solved_row(tmp_path, monkey
     assert (solve.steps, solve.training_s) == (200, 0.2) and solve.seconds < time.perf_counter() - start < 20
     monkeypatch.setattr(derl_rnn, "train", lambda cfg: fake_train(cfg, [940]))
     assert solve_once(flags, 0, str(tmp_path), "unsolved", limit_s=1).seconds is None
+
+
+def _fake_progress(run_dir, steps, curve, values, times):
+    os.makedirs(run_dir)
+    with open(os.path.join(run_dir, "progress.csv"), "w", newline="") as f:
+        csv.writer(f).writerows([["step", curve, "time"], *zip(steps, values, times)])
+
+
+def test_the_overlap_rule_reads_reach_hold_and_wall_time_from_the_curves(tmp_path):
+    pytest.importorskip("rliable")
+    import experiments.overlap_study as study
+
+    steps = [50_000, 100_000, 150_000]
+    _fake_progress(tmp_path / "a", steps, "episode_length", [400, 960, 990], [10, 20, 30])
+    _fake_progress(tmp_path / "b", steps, "episode_length", [960, 500, 600], [5, 10, 15])  # reached, fell back
+    _fake_progress(tmp_path / "c", steps, "episode_length", [100, 200, 300], [5, 10, 15])  # never reached
+    r = study.task_result([str(tmp_path / d) for d in "abc"], "episode_length", 950, 150_000, reps=100)
+    assert (r["reached"], r["held"], r["per_seed"], r["median_wall"]) == (2, 1, "100000 / 50000 / -", 12.5)
+    assert r["iqm_steps"] == pytest.approx(100_000)  # of 50k, 100k and the budget for the one never there
+
+    def result(reached, iqm, held, wall):
+        return {"reached": reached, "iqm_steps": iqm, "held": held, "median_wall": wall}
+
+    same = {"t": {"sync": result(5, 1e5, 5, 20.0), "overlap": result(5, 1.2e5, 5, 15.0)}}
+    assert [passed for _, passed in study.verdict(same)] == [True, True, True, True]
+    worse = {"t": {"sync": result(5, 1e5, 5, 20.0), "overlap": result(4, 1.3e5, 4, None)}}
+    assert [passed for _, passed in study.verdict(worse)] == [False, False, False, False]
+
+
+@pytest.mark.slow
+def test_tiny_overlap_study_trains_both_modes_and_waits_for_every_task(tmp_path, capsys):
+    pytest.importorskip("rliable")
+    import experiments.overlap_study as study
+
+    assert study.main(["--tiny", "--root", str(tmp_path), "--tasks", "cartpole-mlp"]) == 0
+    with open(tmp_path / "summary.csv") as f:
+        assert [(r["task"], r["mode"]) for r in csv.DictReader(f)] == [
+            ("cartpole-mlp", "sync"),
+            ("cartpole-mlp", "overlap"),
+        ]
+    assert json.loads((tmp_path / "cartpole-mlp-overlap-s0" / "config.json").read_text())["overlap"] is True
+    assert "1 of 6 have both modes; no verdict" in capsys.readouterr().out

@@ -100,10 +100,16 @@ def peer_command(python: str, algo: str, seed: int, run_dir: str) -> list[str]:
     return [python, script, "--algo", algo, "--seed", str(seed), "--run-dir", run_dir]
 
 
-def in_one_session(setting: str, seeds: int, root: str, limit_s: float) -> list[Solve]:
-    """``warm_session.py``'s later calls of ``setting`` in one process, one per seed."""
-    script = os.path.join(os.path.dirname(os.path.abspath(__file__)), "warm_session.py")
-    command = [sys.executable, script, setting, "--seeds", str(seeds), "--root", root, "--limit", str(limit_s)]
+def in_one_session(setting: str, seeds: int, root: str, limit_s: float, peers: str = "") -> list[Solve]:
+    """``warm_session.py``'s later calls of ``setting`` in one process, one per seed (a peer's:
+    ``peer_time_to_solve.py --session``, which stops a run at its budget, not at ``limit_s``)."""
+    here = os.path.dirname(os.path.abspath(__file__))
+    if setting in PEERS:
+        command = [peers, os.path.join(here, "peer_time_to_solve.py"), "--algo", setting, "--session", str(seeds)]
+        command += ["--root", root]
+    else:
+        command = [sys.executable, os.path.join(here, "warm_session.py"), setting, "--seeds", str(seeds)]
+        command += ["--root", root, "--limit", str(limit_s)]
     subprocess.run(command, env=_own_env(), check=True)
     table = read_rows(os.path.join(root, f"session-{setting}.csv"))
     cell = lambda r, k, kind: kind(float(r[k])) if r[k] else None  # noqa: E731
@@ -142,10 +148,12 @@ def main(argv: list[str] | None = None) -> int:
     os.makedirs(args.root, exist_ok=True)
     rows = []
     for setting in settings:
-        caches = ("-",) if setting in PEERS else [c for c in CACHES if c in args.caches]
+        caches = [c for c in CACHES if c in args.caches]
+        if setting in PEERS:  # no XLA cache: "-" is from the command
+            caches = [*(["-"] if {"cold", "warm"} & set(caches) else []), *(["session"] if "session" in caches else [])]
         solves: dict[str, list[Solve]] = {cache: [] for cache in caches}
         if "session" in solves:
-            solves["session"] = in_one_session(setting, args.seeds, args.root, args.limit)
+            solves["session"] = in_one_session(setting, args.seeds, args.root, args.limit, args.peers)
         for seed in range(args.seeds):
             cache_dir = os.path.join(args.root, "xla_cache", f"{setting}-s{seed}")
             shutil.rmtree(cache_dir, ignore_errors=True)
