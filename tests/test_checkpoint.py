@@ -98,6 +98,7 @@ def test_a_run_folder_of_another_format_does_not_load(tmp_path, edit):
     source = trainer(*TINY, "--policy", "ltc", run_dir=str(folder))
     os.makedirs(folder)
     run_folder.write_config(source.cfg, str(folder))
+    run_folder.write_spaces(str(folder), source.envs.single_observation_space, source.envs.single_action_space)
     source.save()
     if edit == "config":
         values = json.loads((folder / run_folder.CONFIG).read_text())

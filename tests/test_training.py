@@ -92,9 +92,10 @@ def test_saved_policy_loads_without_the_trainer(tmp_path):
     t = trainer(*TINY, "--policy", "lstm", "--units", "8", run_dir=run_dir)
     t.runner.reset(seed=0)
     t.alg.update(t.alg.prepare(t.runner.collect(32)), 0.0, t.rng)  # weights and stats move off init
-    from derl_rnn.run_folder import write_config
+    from derl_rnn.run_folder import write_config, write_spaces
 
     write_config(t.cfg, run_dir)
+    write_spaces(run_dir, t.envs.single_observation_space, t.envs.single_action_space)
     t.save()
     policy, obs_norm, cfg = load_policy(run_dir)
     obs = np.random.default_rng(0).normal(size=(5, 4)).astype(np.float32)
