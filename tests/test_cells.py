@@ -267,9 +267,10 @@ def test_rnnode_state_stays_bounded_for_any_recurrent_weights():
     cell = build_cell("rnnode", seed=3)
     rng = np.random.default_rng(4)
     cell.w_rec.assign(3.0 * rng.normal(size=(UNITS, UNITS)))
+    step = tf.function(lambda inputs, x: cell(inputs, [x])[0])  # one trace, not 300 eager steps
     x = np.zeros((BATCH, UNITS))
     for _ in range(300):
-        x = cell(5.0 * rng.normal(size=(BATCH, N_IN)), [x])[0].numpy()
+        x = step(5.0 * rng.normal(size=(BATCH, N_IN)), x).numpy()
         assert np.abs(x).max() <= 1.0 + 1e-9
 
 
@@ -330,6 +331,7 @@ def test_a_wired_ltc_keeps_to_its_synapses_through_training_and_outputs_its_moto
 # ---- the package alone ---------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_the_cells_import_without_the_rest_of_derl_rnn():
     """derl_rnn.cells and every cell module need TensorFlow and Keras, not derl_rnn's config."""
     modules = ("ode", "wiring", "cfc", "cfc_wired", "ctrnn", "ltc", "ltc_centred", "ltc_synaptic", "node")

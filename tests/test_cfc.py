@@ -329,6 +329,7 @@ def test_wired_matches_ncps_with_copied_weights(wiring, mode, monkeypatch):
 # ---- a policy ------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_cfc_policy_acts_replays_its_sequences_and_trains():
     """--policy cfc: the training pass over sequences reproduces what was acted, and a PPO update
     (XLA-compiled, L = 4) moves every weight and stays finite."""

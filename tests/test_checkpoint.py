@@ -114,6 +114,7 @@ def test_a_run_folder_of_another_format_does_not_load(tmp_path, edit):
         load_policy(str(folder))
 
 
+@pytest.mark.slow
 def test_kept_checkpoints_are_evaluated_by_step(tmp_path, capsys):
     from derl_rnn.evaluate import main as evaluate
     from derl_rnn.run import main

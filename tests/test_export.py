@@ -221,6 +221,7 @@ def spread(t):
     rms.mean, rms.var, rms.count = rng.normal(0, 0.5, 3), rng.uniform(0.1, 2, 3), 1e3
 
 
+@pytest.mark.slow
 def test_a_process_without_the_runs_env_exports_it_and_cannot_evaluate_it(tmp_path):
     """The export builds the policy from the run folder's spaces.json; evaluate still needs the env."""
     import tensorflow as tf

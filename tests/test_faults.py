@@ -155,6 +155,7 @@ def test_a_stop_signal_ends_with_a_checkpoint_one_line_and_128_plus_its_number(t
     assert steps(folder) == list(range(STEP, step + 2 * STEP, STEP))
 
 
+@pytest.mark.slow
 def test_a_second_writer_is_refused_naming_the_first(copy, tmp_path, capsys):
     """Another process training in the folder (here: this one, holding its lock) stops a new run
     of that name and a resume with one line and exit 2; the launcher leaves the folder alone."""
@@ -532,6 +533,7 @@ def test_a_corrupt_file_is_named_in_one_line_and_nothing_changes(copy, capsys, c
     assert snapshot(copy) == before
 
 
+@pytest.mark.slow
 def test_an_older_config_json_resumes_with_the_new_fields_defaults(copy):
     """The flat form of earlier versions, without fields added since."""
     saved = json.loads((copy / "config.json").read_text())
