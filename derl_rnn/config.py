@@ -207,6 +207,11 @@ class TrainConfig:
     policy: str = policy_field("mlp")
     critic: str | None = critic_field()
     units: int | None = option(None, "width (MLP: two layers of it)", low=1, kind=int)
+    head_units: list = option(
+        [],
+        "ReLU layers between the core and each head, the policy's and the value's each their own, as JSON, "
+        "e.g. '[512, 512]' (as the reference recurrent PPO reads its LSTM); [] = the heads read the core",
+    )
     num_envs: int = option(16, "envs in the vector env", low=1)
     vec_env: str = option(
         "auto",
@@ -312,6 +317,8 @@ class TrainConfig:
                 f"--vec-env {self.vec_env} steps the env without gymnasium's wrappers; leave out --env-wrappers"
             )
         check_wrappers(self.env_wrappers)
+        if not all(isinstance(n, int) and not isinstance(n, bool) and n > 0 for n in self.head_units):
+            raise ValueError(f"--head-units must be a JSON list of positive whole numbers, got {self.head_units!r}")
         if self.critic == "none" and self.needs_critic:
             raise ValueError(f"--critic none is not allowed with --alg {self.alg} (it needs a value function)")
         if not isinstance(self.ode, OdeOptions):

@@ -73,7 +73,9 @@ def exported_module(frozen: FrozenPolicy, obs_spec: tf.TensorSpec | dict[str, tf
     policy = frozen.policy
     size = max(policy.actor.state_size, 1)
     module = tf.Module(name="policy")
-    trained = policy.obs_encoder.weights + policy.actor.weights + policy.pi_head.weights
+    trained = [
+        w for layer in (policy.obs_encoder, policy.actor, *policy.pi_body, policy.pi_head) for w in layer.weights
+    ]
     module.weights = [v.value for v in trained]  # tracked, so saved
     module.initial_state = tf.function(
         lambda batch_size: tf.zeros(tf.stack([batch_size, size])),

@@ -2,15 +2,17 @@
 
 The observation (any space of ``spaces``) is first encoded into one feature vector
 (``ObsEncoder``, shared by actor and critic), which the actor's and the critic's recurrent cores
-(``RecurrentCore``) read, each with its head; a ``shared`` critic is a value head on the actor's
-core. The policy's inner state is the actor's state concatenated with the critic's, flattened to
-shape (batch, state_size): that vector is what the runner stores as an extra observation at every
-env step and what a training sequence starts from.
+(``RecurrentCore``) read, each with its head (after the ReLU layers of ``--head-units``, if any);
+a ``shared`` critic is a value head on the actor's core. The policy's inner state is the actor's
+state concatenated with the critic's, flattened to shape (batch, state_size): that vector is what
+the runner stores as an extra observation at every env step and what a training sequence starts
+from.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 
 import gymnasium as gym
 import keras
@@ -97,6 +99,7 @@ class ActorCritic(keras.Model):
         units: int,
         ode: OdeOptions | None = None,
         wiring: dict | None = None,
+        head_units: Sequence[int] = (),
         **kwargs,
     ):
         super().__init__(**{"name": "policy", **kwargs})  # a fixed name: checkpoints key on variable paths
@@ -108,12 +111,19 @@ class ActorCritic(keras.Model):
             _check_wiring(units, wiring)
         wired = lambda kind: wiring if kind in WIRED_KINDS else None  # noqa: E731 - the nets a wiring applies to
         self.actor = RecurrentCore(actor, units, ode, wired(actor), name="actor")
+        # the layers between a core and each head (``--head-units``): a readout that is not linear in
+        # the core's state, so that a memory cell need not compute the action's conjunctions itself
+        body = lambda head: [  # noqa: E731
+            keras.layers.Dense(n, activation="relu", name=f"{head}_body{i}") for i, n in enumerate(head_units)
+        ]
+        self.pi_body = body("pi")
         self.pi_head = keras.layers.Dense(
             out_dim, kernel_initializer=keras.initializers.Orthogonal(0.01), name="pi_head"
         )
         self.has_critic = critic != "none"
         own_core = self.has_critic and critic != "shared"
         self.critic = RecurrentCore(critic, units, ode, wired(critic), name="critic") if own_core else None
+        self.v_body = body("v") if self.has_critic else []
         self.v_head = keras.layers.Dense(1, name="v_head") if self.has_critic else None
         if self.action.kind == "box":
             self.log_std = self.add_weight(shape=(out_dim,), initializer="zeros", name="log_std")
@@ -173,7 +183,19 @@ class ActorCritic(keras.Model):
         """``act`` without the critic, observations (B, ...) and the actor's state (B, actor.state_size)
         -> (distribution params, next actor state): acting needs no critic."""
         feat, state = self.actor.advance(self.obs_encoder(obs), state)
-        return self.pi_head(feat), state
+        return self.policy_params(feat), state
+
+    def policy_params(self, feat: tf.Tensor) -> tf.Tensor:
+        """The action distribution's parameters from the actor core's features, (B, ...) or (B, L, ...)."""
+        for layer in self.pi_body:
+            feat = layer(feat)
+        return self.pi_head(feat)
+
+    def value_of(self, feat: tf.Tensor) -> tf.Tensor:
+        """The value from the features of the critic's core (or the actor's, ``shared``), without the last axis."""
+        for layer in self.v_body:
+            feat = layer(feat)
+        return self.v_head(feat)[..., 0]
 
     def act(self, obs, state: tf.Tensor) -> tuple[tf.Tensor, tf.Tensor, tf.Tensor]:
         """One time step for a batch of observations (B, ...) and inner states (B, S) -> (distribution
@@ -181,23 +203,23 @@ class ActorCritic(keras.Model):
         sa, sc = tf.split(state, self._split_at, axis=-1)
         x = self.obs_encoder(obs)
         feat, sa = self.actor.advance(x, sa)
-        params = self.pi_head(feat)
+        params = self.policy_params(feat)
         if not self.has_critic:
             return params, tf.zeros(tf.shape(x)[:1]), sa
         if not self.critic:  # shared: the value reads the actor's features
-            return params, self.v_head(feat)[:, 0], sa
+            return params, self.value_of(feat), sa
         vfeat, sc = self.critic.advance(x, sc)
-        return params, self.v_head(vfeat)[:, 0], tf.concat([sa, sc], -1)
+        return params, self.value_of(vfeat), tf.concat([sa, sc], -1)
 
     def forward_sequences(self, obs, state: tf.Tensor) -> tuple[tf.Tensor, tf.Tensor]:
         """Training pass over sequences (B, L, ...) from their stored first states -> (params, values)."""
         sa, sc = tf.split(state, self._split_at, axis=-1)
         x = self.obs_encoder(obs)
         feat = self.actor.unroll(x, sa)
-        params = self.pi_head(feat)
+        params = self.policy_params(feat)
         if not self.has_critic:
             return params, tf.zeros(tf.shape(x)[:2])
-        return params, self.v_head(self.critic.unroll(x, sc) if self.critic else feat)[..., 0]
+        return params, self.value_of(self.critic.unroll(x, sc) if self.critic else feat)
 
     def make_act(
         self, generator: tf.random.Generator, deterministic: bool = False, jit: bool = True
@@ -240,4 +262,4 @@ def build_policy(cfg: TrainConfig, observation_space: gym.Space, action_space: g
     wiring) for the spaces of an env that ``envs.make_env`` made."""
     actor, critic = cfg.actor_critic
     parts = obs_parts(observation_space)
-    return ActorCritic(parts, action_space, actor, critic, cfg.units, cfg.ode, cfg.wiring_spec)
+    return ActorCritic(parts, action_space, actor, critic, cfg.units, cfg.ode, cfg.wiring_spec, cfg.head_units)

@@ -143,7 +143,9 @@ def read_spaces(run_dir: str) -> tuple[gym.Space, gym.Space]:
 
     path = os.path.join(run_dir, SPACES)
     if not os.path.isfile(path):
-        raise ValueError(f"{run_dir!r} has no {SPACES} (every start of a run writes it: --resume the run to write it again)")
+        raise ValueError(
+            f"{run_dir!r} has no {SPACES} (every start of a run writes it: --resume the run to write it again)"
+        )
     try:
         with open(path) as f:
             values = json.load(f)

@@ -25,6 +25,7 @@ PROBES = 256  # a batch of observations and states
 CASES = {
     "mlp": ["--policy", "mlp"],
     "gru": ["--policy", "gru"],
+    "gru-head-units": ["--policy", "gru", "--head-units", "[8, 8]"],
     "lstm-masked": ["--policy", "lstm", "--mask-obs", "1,3"],
     "cfc": ["--policy", "cfc"],
     **{kind: ["--policy", kind] for kind in ODE_CELLS},
@@ -93,7 +94,10 @@ def perturb(t):
         v.assign(v.numpy() + rng.normal(0, 0.3, v.shape))
     obs = t.obs_norm(rng.normal(size=(PROBES, policy.obs_dim)))
     state = rng.normal(0, 0.5, (PROBES, policy.actor.state_size)).astype(np.float32)
-    feat = policy.actor.advance(obs, state)[0].numpy()
+    feat = policy.actor.advance(obs, state)[0]
+    for layer in policy.pi_body:  # --head-units
+        feat = layer(feat)
+    feat = feat.numpy()
     kernel = rng.normal(size=policy.pi_head.kernel.shape)
     out = feat @ kernel
     policy.pi_head.kernel.assign(kernel * 2 / out.std())

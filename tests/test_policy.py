@@ -1,5 +1,6 @@
 """The actor-critic's critics: one of its own (``same``, another kind), or a value head on the
-actor's core (``shared``), whose memory the value loss then trains too."""
+actor's core (``shared``), whose memory the value loss then trains too; and the layers between a
+core and each head (``--head-units``)."""
 
 import numpy as np
 import pytest
@@ -10,12 +11,29 @@ from tests.helpers import trainer
 FLAGS = ["--env", "CartPole-v1", "--policy", "gru", "--units", "8"]
 
 
-def value_gradient(policy, obs, state0):
-    """d(sum of the values over a sequence) / d(each trainable variable), None where it does not reach."""
+def gradient(policy, obs, state0, of="value"):
+    """d(sum over a sequence of its values, or of its action parameters) / d(each trainable
+    variable), None where it does not reach."""
     with tf.GradientTape() as tape:
-        _, values = policy.forward_sequences(obs, state0)
-        total = tf.reduce_sum(values)
+        params, values = policy.forward_sequences(obs, state0)
+        total = tf.reduce_sum(values if of == "value" else params)
     return dict(zip([v.path for v in policy.trainable_variables], tape.gradient(total, policy.trainable_variables)))
+
+
+def sequence(policy, seed=0):
+    rng = np.random.default_rng(seed)
+    obs = tf.constant(rng.normal(size=(3, 5, 4)), tf.float32)
+    return obs, tf.constant(rng.normal(size=(3, policy.state_size)), tf.float32)
+
+
+def assert_sequence_is_its_steps(policy, obs, state0):
+    """A sequence's action parameters and values are those of its steps, one at a time."""
+    params, values = policy.forward_sequences(obs, state0)
+    state = state0
+    for t in range(obs.shape[1]):
+        step_params, value, state = policy.act(obs[:, t], state)
+        np.testing.assert_allclose(step_params.numpy(), params[:, t].numpy(), rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(value.numpy(), values[:, t].numpy(), rtol=1e-5, atol=1e-6)
 
 
 @pytest.mark.parametrize("critic, reaches_actor", [("same", False), ("shared", True)])
@@ -23,14 +41,31 @@ def test_a_shared_critic_is_a_head_on_the_actors_core(critic, reaches_actor):
     policy = trainer(*FLAGS, "--critic", critic).policy
     assert (policy.critic is None) == (critic == "shared")
     assert policy.state_size == (8 if critic == "shared" else 16)
-    rng = np.random.default_rng(0)
-    obs = tf.constant(rng.normal(size=(3, 5, 4)), tf.float32)
-    state0 = tf.constant(rng.normal(size=(3, policy.state_size)), tf.float32)
-    grads = value_gradient(policy, obs, state0)
+    obs, state0 = sequence(policy)
+    grads = gradient(policy, obs, state0)
     assert (grads["actor_cell/kernel"] is not None) == reaches_actor
-    # a sequence's values are those of its steps, one at a time
-    _, values = policy.forward_sequences(obs, state0)
-    state = state0
-    for t in range(5):
-        _, value, state = policy.act(obs[:, t], state)
-        np.testing.assert_allclose(value.numpy(), values[:, t].numpy(), rtol=1e-5, atol=1e-6)
+    assert_sequence_is_its_steps(policy, obs, state0)
+
+
+@pytest.mark.parametrize("critic", ["same", "shared"])
+def test_head_units_put_relu_layers_of_their_own_before_each_head(critic):
+    policy = trainer(*FLAGS, "--critic", critic, "--head-units", "[6, 5]").policy
+    assert [(layer.name, layer.units) for layer in policy.pi_body] == [("pi_body0", 6), ("pi_body1", 5)]
+    assert [(layer.name, layer.units) for layer in policy.v_body] == [("v_body0", 6), ("v_body1", 5)]
+    assert policy.pi_head.kernel.shape[0] == 5 and policy.v_head.kernel.shape[0] == 5
+    obs, state0 = sequence(policy)
+    value, action = gradient(policy, obs, state0), gradient(policy, obs, state0, of="action")
+    # each head's layers are its own: the value's loss trains the value's, the policy's the policy's
+    assert value["v_body0/kernel"] is not None and value["pi_body0/kernel"] is None
+    assert action["pi_body0/kernel"] is not None and action["v_body0/kernel"] is None
+    assert action["actor_cell/kernel"] is not None
+    assert_sequence_is_its_steps(policy, obs, state0)
+
+
+def test_bad_head_units_are_refused_in_one_line():
+    from derl_rnn.config import PPOConfig
+
+    for bad in ([0], [8, -1], [2.5], [True], "8"):
+        with pytest.raises(ValueError) as refused:
+            PPOConfig(head_units=bad)
+        assert str(refused.value).startswith("--head-units must be a JSON list"), bad

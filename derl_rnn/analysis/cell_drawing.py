@@ -36,6 +36,11 @@ def cell_weights(agent: Agent) -> dict[str, np.ndarray]:
     """-> w_in (inputs, N), w_rec (N from, N to), w_out (N, outputs), tau (N,; None for a CfC) of the
     actor's cell, and its wiring's groups (group -> neuron indices; empty but for an ncp wiring)."""
     cell = getattr(agent.policy.actor, "cell", None)
+    if agent.policy.pi_body:
+        raise ValueError(
+            f"the cell drawing reads the policy head's weights on the neurons; --head-units "
+            f"{agent.cfg.head_units} puts layers between them"
+        )
     if isinstance(cell, SynapticLTCCell):
         signed = lambda p: (cell.param(p + "w") * np.sign(cell.param(p + "erev"))).numpy()  # noqa: E731
         groups = {} if cell.wiring is None else make_wiring(cell.units, len(cell.input_w.numpy()), **cell.wiring).groups
