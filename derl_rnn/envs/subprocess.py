@@ -16,7 +16,7 @@ from typing import Any, TypeVar
 import gymnasium as gym
 import numpy as np
 from gymnasium import logger as gym_logger
-from gymnasium.vector import AutoresetMode, async_vector_env
+from gymnasium.vector import AutoresetMode
 
 from derl_rnn.envs.make import make_base_env
 from derl_rnn.envs.spec import EnvSpec
@@ -24,14 +24,6 @@ from derl_rnn.envs.vec_env import EnvError, VecStep, env_failure, misfit_step
 from derl_rnn.spaces import Obs
 
 T = TypeVar("T")
-
-
-def _worker(*args: Any) -> None:
-    """Gymnasium's worker in a session of its own: a terminal's Ctrl-C, ``timeout`` and ``kill --
-    -PGID`` signal the trainer's whole process group, and the trainer, which stops after its update
-    with a checkpoint, needs its envs until then. It closes them, or they see it gone."""
-    os.setsid()
-    async_vector_env._async_worker(*args)
 
 
 class _NamedFaults(gym.Wrapper):
@@ -64,7 +56,13 @@ class _NamedFaults(gym.Wrapper):
         return returned
 
 
-def _make(spec: EnvSpec, i: int, num_envs: int) -> gym.Env:
+def _make(spec: EnvSpec, i: int, num_envs: int, trainer: int) -> gym.Env:
+    """Env ``i``, built in its subprocess (and once in the ``trainer``'s process, for the spaces).
+    A subprocess first leaves the trainer's session: a terminal's Ctrl-C, ``timeout`` and ``kill --
+    -PGID`` signal the trainer's whole process group, and the trainer, which stops after its update
+    with a checkpoint, needs its envs until then. It closes them, or they see it gone."""
+    if os.getpid() != trainer:
+        os.setsid()
     return _NamedFaults(make_base_env(spec), f"env {i} of {num_envs} ({spec.id})")
 
 
@@ -72,8 +70,8 @@ class SubprocessEnvs:
     """``num_envs`` copies of ``make_base_env(spec)``, each stepped in a subprocess."""
 
     def __init__(self, spec: EnvSpec, num_envs: int):
-        makes = [functools.partial(_make, spec, i, num_envs) for i in range(num_envs)]
-        self.envs = gym.vector.AsyncVectorEnv(makes, autoreset_mode=AutoresetMode.SAME_STEP, worker=_worker)
+        makes = [functools.partial(_make, spec, i, num_envs, os.getpid()) for i in range(num_envs)]
+        self.envs = gym.vector.AsyncVectorEnv(makes, autoreset_mode=AutoresetMode.SAME_STEP)
         self.id, self.num_envs = spec.id, num_envs
         self.single_observation_space = self.envs.single_observation_space
         self.single_action_space = self.envs.single_action_space
