@@ -45,6 +45,7 @@ SETTINGS: dict[str, list[str]] = {
     "mlp-fast": ["--preset", "cartpole-mlp-fast", "--total-steps", "60000"],
     "main": ["--alg", "ppo", "--policy", "ltc"],  # the README's main command: LTC 16 (GRU critic), defaults
     "main-overlap": ["--alg", "ppo", "--policy", "ltc", "--overlap", "true"],  # the same, update beside rollout
+    "main-mlp": ["--alg", "ppo", "--policy", "mlp"],  # the main command's settings with the MLP 2x64
     "mlp-report": [*REPORT, "--policy", "mlp"],
     "gru-report": [*REPORT, "--policy", "gru"],
     "ltc-report": [*REPORT, "--policy", "ltc_report", "--units", "16"],
