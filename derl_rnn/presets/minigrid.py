@@ -1,4 +1,5 @@
-"""MiniGrid's memory task (the ``minigrid`` extra), as recurrent PPO solved it.
+"""MiniGrid's memory task (the ``minigrid`` extra), at the settings with which a recurrent PPO solved
+it; here no policy has learned it yet (experiments/README.md, MiniGrid's memory task).
 
 The settings of the reference recurrent PPO "recurrent-ppo-truncated-bptt" (its
 ``configs/minigrid.yaml``): MemoryS9, a 3x3 view and the three navigation actions, 16 envs x 256
