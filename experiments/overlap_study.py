@@ -8,7 +8,8 @@ the GRU 16 and ``ltc`` 16; POPGym's RepeatPreviousEasy at ``--preset popgym`` fo
 a mean return of 0.9). It needs the extras ``popgym`` and ``stats``. Per task and mode: the seeds
 that reach the threshold, the IQM of the steps to it (a seed that never does counts as the budget),
 the seeds whose mean over the last 50k steps holds it, and the median wall time to it (the progress
-log's clock). Writes ``ROOT/summary.csv`` and prints the rule's verdict, criterion by criterion.
+log's clock). Writes ``ROOT/summary.csv`` and prints the rule's verdict, criterion by criterion: a
+criterion that fails on the tasks run so far fails the rule, whatever the others give.
 
     python experiments/overlap_study.py --workers 1 [--tasks cartpole-gru,masked-ltc] [--seeds 5]
 """
@@ -134,11 +135,15 @@ def main(argv: list[str] | None = None) -> int:
     header = ("task", "mode", "reached", "steps to it per seed", "IQM steps [95% CI]", "held", "median wall s to it")
     experiment.write_table(os.path.join(root, "summary.csv"), header, rows)
     complete = {t: r for t, r in results.items() if len(r) == len(MODES)}
-    if len(complete) < len(TASKS):
-        print(f"the rule needs every task: {len(complete)} of {len(TASKS)} have both modes; no verdict")
-        return 0
-    for criterion, passed in verdict(complete):
-        print(f"{criterion}: {'pass' if passed else 'FAIL'}")
+    passed = verdict(complete) if complete else []
+    for criterion, ok in passed:
+        print(f"{criterion}: {'pass' if ok else 'FAIL'} ({', '.join(complete)})")
+    if not all(ok for _, ok in passed):  # a criterion failed on some task: no other task can undo it
+        print("the rule fails: --overlap stays an option (off)")
+    elif len(complete) < len(TASKS):
+        print(f"the rule needs every task: {len(complete)} of {len(TASKS)} have both modes; no verdict yet")
+    else:
+        print("the rule passes: --overlap true may become PPO's default")
     return 0
 
 

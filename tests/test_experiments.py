@@ -236,7 +236,7 @@ def test_the_overlap_rule_reads_reach_hold_and_wall_time_from_the_curves(tmp_pat
 
 
 @pytest.mark.slow
-def test_tiny_overlap_study_trains_both_modes_and_waits_for_every_task(tmp_path, capsys):
+def test_tiny_overlap_study_trains_both_modes_and_judges_the_tasks_run(tmp_path, capsys):
     pytest.importorskip("rliable")
     import experiments.overlap_study as study
 
@@ -247,4 +247,6 @@ def test_tiny_overlap_study_trains_both_modes_and_waits_for_every_task(tmp_path,
             ("cartpole-mlp", "overlap"),
         ]
     assert json.loads((tmp_path / "cartpole-mlp-overlap-s0" / "config.json").read_text())["overlap"] is True
-    assert "1 of 6 have both modes; no verdict" in capsys.readouterr().out
+    out = capsys.readouterr().out  # 512 steps reach no mean length of 950: no wall time to it to compare
+    assert "4. a lower median wall time to it on every task: FAIL (cartpole-mlp)" in out
+    assert "the rule fails: --overlap stays an option (off)" in out
