@@ -79,6 +79,25 @@ def test_quick_experiment_then_relaunch_skips_then_resumes(tmp_path, capsys):
     assert run_folder.saved_step(run_dir) == 20_500
 
 
+def test_each_launcher_line_gives_its_own_runs_time(tmp_path, capsys, monkeypatch):
+    """One worker, a slow run then a quick one: the quick one's line says its own second, not the
+    launch's (the time since the launcher started would count the slow run too)."""
+    import time
+
+    from derl_rnn.studies import launcher
+
+    def fake_run(spec, root, env):
+        time.sleep(1.6 if spec.name == "slow" else 0.1)
+        return False, 0
+
+    monkeypatch.setattr(launcher, "run_to_total", fake_run)
+    specs = [RunSpec(name, ReinforceConfig(total_steps=1000)) for name in ("slow", "quick")]
+    assert launch(specs, str(tmp_path), workers=1) == {"slow": 0, "quick": 0}
+    lines = dict(line.split(": ", 1) for line in capsys.readouterr().out.splitlines())
+    assert lines["slow"].startswith("trained, exit 0 (2 s; log ")
+    assert lines["quick"].startswith("trained, exit 0 (0 s; log ")
+
+
 def test_a_corrupt_run_folder_is_left_as_it_is_with_what_to_do(tmp_path, capsys):
     root = str(tmp_path)
     run_dir = fake_run(root, "corrupt", 1000, [500], saved_step=500)

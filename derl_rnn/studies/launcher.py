@@ -66,12 +66,12 @@ def launch(
             print(f"{spec.name}: finished, skipped", flush=True)
         else:
             todo.append(spec)
-    start = time.time()
 
-    def report(name: str, resumed: bool, code: int) -> None:
+    def report(name: str, resumed: bool, code: int, seconds: float | None) -> None:
         status[name] = code
         how = "resumed" if resumed else "trained"
-        print(f"{name}: {how}, {exit_said(code)} ({time.time() - start:.0f} s; log {root}/{name}.log)", flush=True)
+        took = "" if seconds is None else f"{seconds:.0f} s; "
+        print(f"{name}: {how}, {exit_said(code)} ({took}log {root}/{name}.log)", flush=True)
 
     cpus = cpus_per_trial or (1 if backend == "ray" else None)
     # XLA's compiled programs in ROOT/xla_cache: a sweep's seeds and resumes compile once
@@ -100,7 +100,7 @@ def _local(
     workers: int,
     cpus: int | None,
     env: Mapping[str, str],
-    report: Callable[[str, bool, int], None],
+    report: Callable[[str, bool, int, float | None], None],
 ) -> None:
     """``workers`` runs at a time. Where they fill the usable cores exactly (``cpus``, or 1, each),
     each takes a block of its own while it trains; with fewer runs than cores the OS places them,
@@ -111,10 +111,14 @@ def _local(
     for i in range(workers):
         blocks.put(usable[i * size : (i + 1) * size] if workers * size == len(usable) else None)
 
-    def one(spec: RunSpec) -> tuple[bool, int]:
+    def one(spec: RunSpec) -> tuple[bool, int, float]:
         cores = blocks.get()
+        start = time.time()  # once its cores are free: the run's own time, not its wait in the queue
         try:
-            return run_to_total(with_cpus(spec, cpus, None if spec.config.vec_env == "async" else cores), root, env)
+            resumed, code = run_to_total(
+                with_cpus(spec, cpus, None if spec.config.vec_env == "async" else cores), root, env
+            )
+            return resumed, code, time.time() - start
         finally:
             blocks.put(cores)
 

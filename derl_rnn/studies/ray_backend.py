@@ -27,18 +27,19 @@ from derl_rnn.studies.runs import RunSpec, run_to_total
 
 def _trial(config: dict[str, Any], specs: Mapping[str, RunSpec], root: str, env: Mapping[str, str]) -> None:
     node = ray.get_runtime_context().get_node_id()
+    start = time.time()
     resumed, code = run_to_total(specs[config["name"]], root, env, where=f"Ray node {node}")
-    tune.report({"exit_status": code, "resumed": resumed, "node": node})
+    tune.report({"exit_status": code, "resumed": resumed, "node": node, "seconds": time.time() - start})
 
 
 class _Report(tune.Callback):
     """Hands each run's result to the launcher as its trial ends, so lines print as runs finish."""
 
-    def __init__(self, report: Callable[[str, bool, int], None]):
+    def __init__(self, report: Callable[[str, bool, int, float | None], None]):
         self.report = report
 
     def on_trial_result(self, iteration: int, trials: list, trial: Any, result: dict, **info: Any) -> None:
-        self.report(trial.config["name"], result["resumed"], result["exit_status"])
+        self.report(trial.config["name"], result["resumed"], result["exit_status"], result["seconds"])
 
 
 @contextlib.contextmanager
@@ -61,10 +62,10 @@ def launch(
     address: str,
     cpus: int,
     env: Mapping[str, str],
-    report: Callable[[str, bool, int], None],
+    report: Callable[[str, bool, int, float | None], None],
 ) -> None:
     """Run ``specs`` as trials of ``cpus`` CPUs on the cluster at ``address`` ('' = the one ``ray
-    start`` left here, else a new local one); ``report(name, resumed, exit status)`` per run."""
+    start`` left here, else a new local one); ``report(name, resumed, exit status, seconds)`` per run."""
     with cluster(address):
         trainable = tune.with_parameters(_trial, specs={s.name: s for s in specs}, root=root, env=dict(env))
         tuner = tune.Tuner(
@@ -81,4 +82,4 @@ def launch(
         for result in tuner.fit():
             if result.error is not None:  # the trial itself failed every try, not its run
                 print(f"{result.config['name']}: Ray trial failed: {result.error}", flush=True)
-                report(result.config["name"], False, 1)
+                report(result.config["name"], False, 1, None)
