@@ -1,6 +1,7 @@
 """``--env-wrappers``: the user's wrappers around the env, in order, recorded in ``config.json`` and
 applied wherever the env is made; one that cannot be imported or built is one line, exit 2,
-nothing written. And MiniGrid's own wrappers, with derl_rnn's ``NavigationActions``."""
+nothing written. And MiniGrid's own wrappers, with derl_rnn's ``NavigationActions`` and
+``MemoryCueInView``."""
 
 import json
 
@@ -23,6 +24,7 @@ from tests.helpers import config
 OFFSET = "tests.test_env_wrappers:Offset"
 TWO = json.dumps([OFFSET, {OFFSET: {"shift": 10.0}}])
 NAVIGATION = "derl_rnn.envs.wrappers:NavigationActions"
+CUE_IN_VIEW = "derl_rnn.envs.wrappers:MemoryCueInView"
 MEMORY = ["--env", "minigrid:MiniGrid-MemoryS9-v0", "--drop-obs", "mission"]
 
 
@@ -81,6 +83,7 @@ def test_a_config_json_from_before_the_flag_loads_without_wrappers(tmp_path):
         ([{OFFSET: {"no_such_kwarg": 1}}], OFFSET),
         (["gymnasium.wrappers:TimeLimit"], "gymnasium.wrappers:TimeLimit"),  # its max_episode_steps missing
         ([NAVIGATION], NAVIGATION),  # not a MiniGrid env
+        ([CUE_IN_VIEW], CUE_IN_VIEW),  # not MiniGrid's Memory task
         (["no colon"], "no colon"),
         ([{OFFSET: 1}], OFFSET),
     ],
@@ -152,3 +155,21 @@ def test_navigation_actions_are_minigrid_s_left_right_and_forward():
         assert env.unwrapped.agent_dir == plain.unwrapped.agent_dir
     names = [plain.unwrapped.actions(a).name for a in range(3)]
     assert names == ["left", "right", "forward"]
+
+
+def test_memory_cue_in_view_starts_every_episode_seeing_the_cue():
+    pytest.importorskip("minigrid")
+    wrappers = json.dumps([CUE_IN_VIEW, "minigrid.wrappers:ImgObsWrapper"])
+    env = make_env(EnvSpec.of(config(*MEMORY[:2], "--env-wrappers", wrappers)))
+    task = env.unwrapped
+    cues = set()
+    for episode in range(20):
+        view, _ = env.reset(seed=episode) if episode < 10 else env.reset()  # seeded, then the env's own draws
+        cue = task.grid.get(1, task.height // 2 - 1)
+        assert task.agent_pos[0] == 1 and task.in_view(1, task.height // 2 - 1)
+        assert (task.grid.encode()[1, task.height // 2 - 1] == cue.encode()).all()
+        assert cue.encode()[0] in view[..., 0]  # the cue's object code is in the view the policy gets
+        cues.add(type(cue).__name__)
+    assert cues == {"Key", "Ball"}  # both cues still occur
+    _, reward, terminated, _, _ = env.step(2)  # and the episode is the task's own: a step forward
+    assert (task.agent_pos[0], reward, terminated) == (2, 0, False)

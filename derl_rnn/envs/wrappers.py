@@ -1,7 +1,8 @@
 """The gymnasium wrappers ``make_env`` puts around an env: the report's reward, a Dict or Tuple
 observation flattened into its leaves, and the previous action and reward as extra parts (with
 ``report_reward`` and ``Extras``, which ``envs.pipeline`` applies to a vector of envs); and one for
-``--env-wrappers``: MiniGrid with its three navigation actions."""
+``--env-wrappers``: MiniGrid with its three navigation actions, and its Memory task with the cue in
+view at every start."""
 
 from __future__ import annotations
 
@@ -144,3 +145,22 @@ class NavigationActions(gym.ActionWrapper):
 
     def action(self, action):
         return action  # 0, 1, 2 are MiniGrid's own left, right, forward
+
+
+class MemoryCueInView(gym.Wrapper):
+    """MiniGrid's Memory task with only the starts from which the agent sees the cue at reset (the
+    hallway's first cell, x = 1): a diagnostic of memory without exploration. The agent still has to
+    keep the cue to the split, but never has to turn back to find it. Each reset draws again from the
+    env's own generator until the start is one of those. For ``--env-wrappers``, before the
+    observation wrappers."""
+
+    def __init__(self, env: gym.Env):
+        super().__init__(env)
+        if type(env.unwrapped).__name__ != "MemoryEnv":
+            raise ValueError(f"it needs MiniGrid's Memory task (MemoryEnv), not {type(env.unwrapped).__name__}")
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        obs, info = self.env.reset(seed=seed, options=options)
+        while self.env.unwrapped.agent_pos[0] != 1:  # x = 1: the cue, at (1, height // 2 - 1), is in view
+            obs, info = self.env.reset(options=options)
+        return obs, info
