@@ -13,9 +13,10 @@ every policy trains with the same PPO settings (16 envs x 128 steps, 4 epochs x 
 1e-3, entropy 0.01, sequences of 16 steps for the recurrent ones; the ODE cells integrate with 3
 RK4 sub-steps per env step). Each final policy then plays ``--episodes`` episodes with sampled
 actions (a greedy policy can loop in place forever in MiniGrid). Writes ``ROOT/return.png`` and
-``ROOT/summary.csv``: per policy the success rate, the mean return and the share of episodes in
-which the cue came into view (at the start or after turning back) per seed, their IQM across
-seeds with 95% bootstrap intervals (the ``stats`` extra), and the training steps/s.
+``ROOT/summary.csv``: per policy and seed the success rate, the mean return, the share of episodes
+in which the cue came into view (at the start or after turning back) and the success rate of those
+that saw it at reset; the IQM of the first two across seeds with 95% bootstrap intervals (the
+``stats`` extra), and the training steps/s.
 
     pip install -e ".[minigrid,stats]"
     python experiments/minigrid_memory.py [--task s9|s7] [--quick | --tiny] [--workers N] [--seeds N]
@@ -65,23 +66,28 @@ TASKS = {  # --task -> (policies, preset, settings, steps at full size, the figu
 }
 
 
-def play(run_dir: str, episodes: int, seed: int = 10_000) -> tuple[float, float, float]:
-    """(success rate, mean return, the share of episodes in which the cue was in view at some step)
-    of the run's final policy over ``episodes``, sampled actions."""
+def play(run_dir: str, episodes: int, seed: int = 10_000) -> tuple[float, float, float, float]:
+    """(success rate, mean return, the share of episodes in which the cue was in view at some step,
+    the success rate of those that saw it at reset) of the run's final policy over ``episodes``,
+    sampled actions. The last tells a policy that keeps the cue it was shown from one that also
+    turns back to look: a memoryless one succeeds half the time either way."""
     agent = Agent.load(run_dir, deterministic=False, seed=seed)
-    env, returns, seen = agent.make_env(), [], []
+    env, returns, seen, at_reset = agent.make_env(), [], [], []
     for ep in range(episodes):
         obs, _ = env.reset(seed=seed + ep)
         grid = env.unwrapped
         cue = (1, grid.height // 2 - 1)  # where MemoryEnv puts the start room's object
         agent.reset()
         total, done, saw = 0.0, False, grid.in_view(*cue)
+        at_reset.append(saw)
         while not done:
             obs, reward, term, trunc, _ = env.step(agent.act(obs)[0])
             total, done, saw = total + reward, term or trunc, saw or grid.in_view(*cue)
         returns.append(total)
         seen.append(saw)
-    return float(np.mean(np.array(returns) > 0)), float(np.mean(returns)), float(np.mean(seen))
+    success, shown = np.array(returns) > 0, np.array(at_reset)
+    kept = float(success[shown].mean()) if shown.any() else float("nan")
+    return float(success.mean()), float(np.mean(returns)), float(np.mean(seen)), kept
 
 
 def steps_per_second(run_dir: str) -> float:
@@ -134,13 +140,13 @@ def main(argv: list[str] | None = None) -> int:
         if not dirs:
             continue
         played = [play(d, episodes) for d in dirs]
-        success, returns, seen = ([p[i] for p in played] for i in range(3))
+        success, returns, seen, kept = ([p[i] for p in played] for i in range(4))
         iqm = [
             stats.format_ci(*stats.iqm_ci(v, reps=reps), digits=2) if stats.available() else None
             for v in (success, returns)
         ]
         rate = np.median([steps_per_second(d) for d in dirs])
-        per_seed = tuple(" ".join(f"{v:.2f}" for v in values) for values in (success, returns, seen))
+        per_seed = tuple(" ".join(f"{v:.2f}" for v in values) for values in (success, returns, seen, kept))
         rows.append((label, *per_seed, *iqm, f"{rate:,.0f}"))
     experiment.write_table(
         os.path.join(root, "summary.csv"),
@@ -149,6 +155,7 @@ def main(argv: list[str] | None = None) -> int:
             "success rate per seed",
             "mean return per seed",
             "cue seen per seed",
+            "success when the cue is in view at reset, per seed",
             "IQM success [95% CI]",
             "IQM return [95% CI]",
             "median steps/s",

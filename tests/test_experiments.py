@@ -8,6 +8,7 @@ import os
 import sys
 import time
 
+import numpy as np
 import pytest
 
 from derl_rnn.analysis import stats
@@ -73,6 +74,8 @@ def test_tiny_minigrid_memory_study_writes_its_figure_and_table(tmp_path):
         table = list(csv.DictReader(f))
     assert [row["policy"] for row in table] == ["GRU 256"]
     assert 0 <= float(table[0]["cue seen per seed"]) <= 1
+    kept = float(table[0]["success when the cue is in view at reset, per seed"])  # nan: no such start
+    assert np.isnan(kept) or 0 <= kept <= 1
     config = json.loads((tmp_path / "gru256-s0" / "config.json").read_text())
     assert (config["env"], config["env_kwargs"]) == ("minigrid:MiniGrid-MemoryS9-v0", {"agent_view_size": 3})
     with pytest.raises(SystemExit) as stop:  # a policy of the other task
