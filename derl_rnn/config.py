@@ -39,7 +39,8 @@ VEC_ENVS = ("auto", "serial", "async", "envpool", "mujoco")
 # the envs the mujoco backend restates, and from how many envs it steps them faster than serial
 MUJOCO_BATCH_ENVS = ("InvertedPendulum-v5", "InvertedDoublePendulum-v5")
 MUJOCO_BATCH_FROM = 16
-# config.json's format, the only one read (a file without the field is format 1)
+# config.json's format (a file without the field is format 1); format 3 is read too, its four backend
+# flags as the one --vec-env that replaced them, since every other field kept its meaning
 CONFIG_FORMAT = 4
 DEFAULT_UNFOLDS = 6
 
@@ -436,16 +437,35 @@ def with_preset(name: str, **overrides: Any) -> TrainConfig:
     return from_dict({**PRESETS[name], **overrides, "preset": name}, source=f"preset {name!r}")
 
 
+def vec_env_of_format_3(values: dict[str, Any]) -> dict[str, Any]:
+    """A format-3 config's ``envpool``, ``mujoco_batch``, ``asynchronous`` and ``env_workers`` as the
+    ``vec_env`` that does what they did (its worker processes, gone, as async: the same numbers)."""
+    values = dict(values)
+    envpool, batch = values.pop("envpool", False), values.pop("mujoco_batch", "auto")
+    asynchronous, workers = values.pop("asynchronous", False), values.pop("env_workers", 0)
+    if envpool:
+        vec_env = "envpool"
+    elif batch == "true":
+        vec_env = "mujoco"
+    elif asynchronous or workers:
+        vec_env = "async"
+    else:
+        vec_env = "serial" if batch == "false" else "auto"
+    return {**values, "vec_env": vec_env}
+
+
 def from_dict(values: dict[str, Any], source: str = "config") -> TrainConfig:
     """A config from ``to_dict``'s form or from the flat form (ODE options beside the other fields,
     as presets and flat ``config.json`` files hold them); fields it lacks take their defaults, so a
     run folder whose config predates a field still resumes. A ``format`` other than ``CONFIG_FORMAT``
-    (``run_folder.read_config`` says 1 for a file without one) is refused."""
+    (``run_folder.read_config`` says 1 for a file without one) or 3 is refused."""
     values = dict(values)
     fmt = values.pop("format", CONFIG_FORMAT)
+    if fmt == 3:
+        values, fmt = vec_env_of_format_3(values), CONFIG_FORMAT
     if fmt != CONFIG_FORMAT:
         raise ValueError(
-            f"{source} is config format {fmt!r}; this derl_rnn reads format {CONFIG_FORMAT} only "
+            f"{source} is config format {fmt!r}; this derl_rnn reads formats 3 and {CONFIG_FORMAT} only "
             "(train the run again, or use the derl_rnn that wrote it)"
         )
     alg = values.pop("alg", "ppo")

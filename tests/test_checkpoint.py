@@ -104,7 +104,7 @@ def test_a_run_folder_of_another_format_does_not_load(tmp_path, edit):
         values = json.loads((folder / run_folder.CONFIG).read_text())
         assert values.pop("format") == CONFIG_FORMAT
         (folder / run_folder.CONFIG).write_text(json.dumps(values))
-        message = f"{folder / run_folder.CONFIG} is config format 1; this derl_rnn reads format {CONFIG_FORMAT} only"
+        message = f"{folder / run_folder.CONFIG} is config format 1; this derl_rnn reads formats 3 and {CONFIG_FORMAT}"
     else:
         with np.load(folder / run_folder.CHECKPOINT) as f:
             data = {k: f[k] for k in f.files if k != "format"}

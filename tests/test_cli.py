@@ -42,14 +42,31 @@ def test_ltc_is_the_centred_ltc_with_a_gru_critic():
     assert ReinforceConfig(policy="ltc").critic == "none"
 
 
-@pytest.mark.parametrize("fmt", [1, 2, 3, 5, "4"])
+@pytest.mark.parametrize("fmt", [1, 2, 5, "4"])
 def test_a_config_of_another_format_is_refused_naming_both(fmt):
-    """Only CONFIG_FORMAT is read: in formats 1 and 2 "ltc" and --solver auto meant other cells and
-    solvers, and format 3 chose its envs' backend with four fields, so nothing else loads, whatever
-    it holds."""
-    with pytest.raises(ValueError, match=rf"^config\.json is config format {fmt!r}; this derl_rnn reads format 4 only"):
+    """Only CONFIG_FORMAT and format 3 are read: in formats 1 and 2 "ltc" and --solver auto meant
+    other cells and solvers, so nothing else loads, whatever it holds."""
+    refused = rf"^config\.json is config format {fmt!r}; this derl_rnn reads formats 3 and 4 only"
+    with pytest.raises(ValueError, match=refused):
         from_dict({"format": fmt, "policy": "gru"}, source="config.json")
     assert from_dict({"format": CONFIG_FORMAT, "policy": "ltc"}).ode == PPOConfig().ode
+
+
+@pytest.mark.parametrize(
+    "backend, vec_env",
+    [
+        ({}, "auto"),
+        ({"mujoco_batch": "false"}, "serial"),
+        ({"mujoco_batch": "true"}, "mujoco"),
+        ({"asynchronous": True}, "async"),
+        ({"env_workers": 4}, "async"),  # its worker processes went; async steps the same numbers
+        ({"envpool": True, "mujoco_batch": "false"}, "envpool"),
+    ],
+)
+def test_a_format_3_config_reads_its_backend_flags_as_the_vec_env_that_replaced_them(backend, vec_env):
+    saved = {**PPOConfig(policy="gru", seed=7).to_dict(), "format": 3, **backend}
+    del saved["vec_env"]
+    assert from_dict(saved) == PPOConfig(policy="gru", seed=7, vec_env=vec_env)
 
 
 def test_a_run_folder_of_another_config_format_is_refused_in_one_line(tmp_path, capsys):
@@ -61,7 +78,7 @@ def test_a_run_folder_of_another_config_format_is_refused_in_one_line(tmp_path, 
         parse_config(["--resume", str(tmp_path)])
     assert stop.value.code == 2
     (line,) = capsys.readouterr().err.strip().splitlines()[-1:]
-    assert f"{tmp_path / 'config.json'} is config format 1; this derl_rnn reads format 4 only" in line
+    assert f"{tmp_path / 'config.json'} is config format 1; this derl_rnn reads formats 3 and 4 only" in line
     assert os.listdir(tmp_path) == ["config.json"]
 
 
