@@ -457,8 +457,9 @@ def vec_env_of_format_3(values: dict[str, Any]) -> dict[str, Any]:
 def from_dict(values: dict[str, Any], source: str = "config") -> TrainConfig:
     """A config from ``to_dict``'s form or from the flat form (ODE options beside the other fields,
     as presets and flat ``config.json`` files hold them); fields it lacks take their defaults, so a
-    run folder whose config predates a field still resumes. A ``format`` other than ``CONFIG_FORMAT``
-    (``run_folder.read_config`` says 1 for a file without one) or 3 is refused."""
+    run folder whose config predates a field still resumes. Format 3 is read through
+    ``vec_env_of_format_3``; any other ``format`` than ``CONFIG_FORMAT`` (``run_folder.read_config``
+    says 1 for a file without one) is refused."""
     values = dict(values)
     fmt = values.pop("format", CONFIG_FORMAT)
     if fmt == 3:
