@@ -14,9 +14,10 @@ every policy trains with the same PPO settings (16 envs x 128 steps, 4 epochs x 
 RK4 sub-steps per env step). Each final policy then plays ``--episodes`` episodes with sampled
 actions (a greedy policy can loop in place forever in MiniGrid). Writes ``ROOT/return.png`` and
 ``ROOT/summary.csv``: per policy and seed the success rate, the mean return, the share of episodes
-in which the cue came into view (at the start or after turning back) and the success rate of those
-that saw it at reset; the IQM of the first two across seeds with 95% bootstrap intervals (the
-``stats`` extra), and the training steps/s.
+in which the cue came into view (at the start or after turning back), the success rate of those
+that saw it at reset and the step at which the mean return of training first reached 0.9; the IQM
+of the first two across seeds with 95% bootstrap intervals (the ``stats`` extra), and the training
+steps/s.
 
     pip install -e ".[minigrid,stats]"
     python experiments/minigrid_memory.py [--task s9|s7] [--quick | --tiny] [--workers N] [--seeds N]
@@ -30,7 +31,7 @@ import numpy as np
 
 from derl_rnn.analysis import stats
 from derl_rnn.analysis.agent import Agent
-from derl_rnn.analysis.curves import plot_curves, read_curve
+from derl_rnn.analysis.curves import first_reach, plot_curves, read_curve
 from derl_rnn.config import ODE_CELLS, OdeOptions
 from derl_rnn.studies import experiment
 
@@ -90,6 +91,13 @@ def play(run_dir: str, episodes: int, seed: int = 10_000) -> tuple[float, float,
     return float(success.mean()), float(np.mean(returns)), float(np.mean(seen)), kept
 
 
+def steps_to(run_dir: str, mean_return: float = 0.9) -> str:
+    """The step at which the mean return of the last 20 episodes first reached ``mean_return`` (the
+    reference's measure: its runs pass 0.9 at 0.33-1.18M steps), '-' where it never did."""
+    step = first_reach(*read_curve(run_dir, "episode_return"), mean_return)
+    return "-" if step is None else f"{step:,.0f}"
+
+
 def steps_per_second(run_dir: str) -> float:
     """Training steps/s over the run, compile included (the progress log's last rate)."""
     x, y = read_curve(run_dir, "steps_per_s")
@@ -147,7 +155,7 @@ def main(argv: list[str] | None = None) -> int:
         ]
         rate = np.median([steps_per_second(d) for d in dirs])
         per_seed = tuple(" ".join(f"{v:.2f}" for v in values) for values in (success, returns, seen, kept))
-        rows.append((label, *per_seed, *iqm, f"{rate:,.0f}"))
+        rows.append((label, *per_seed, " ".join(steps_to(d) for d in dirs), *iqm, f"{rate:,.0f}"))
     experiment.write_table(
         os.path.join(root, "summary.csv"),
         (
@@ -156,6 +164,7 @@ def main(argv: list[str] | None = None) -> int:
             "mean return per seed",
             "cue seen per seed",
             "success when the cue is in view at reset, per seed",
+            "steps to a mean return of 0.9 per seed",
             "IQM success [95% CI]",
             "IQM return [95% CI]",
             "median steps/s",

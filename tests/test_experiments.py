@@ -76,6 +76,8 @@ def test_tiny_minigrid_memory_study_writes_its_figure_and_table(tmp_path):
     assert 0 <= float(table[0]["cue seen per seed"]) <= 1
     kept = float(table[0]["success when the cue is in view at reset, per seed"])  # nan: no such start
     assert np.isnan(kept) or 0 <= kept <= 1
+    reached = table[0]["steps to a mean return of 0.9 per seed"]  # the tiny run's first pass, if any
+    assert reached == "-" or 0 < int(reached.replace(",", "")) <= 512
     config = json.loads((tmp_path / "gru256-s0" / "config.json").read_text())
     assert (config["env"], config["env_kwargs"]) == ("minigrid:MiniGrid-MemoryS9-v0", {"agent_view_size": 3})
     with pytest.raises(SystemExit) as stop:  # a policy of the other task
