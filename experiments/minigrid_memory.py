@@ -1,6 +1,6 @@
 """Memory on MiniGrid (the ``minigrid`` extra): ``--task s9``, MemoryS9 with a 3x3 view and the
-three navigation actions at ``--preset minigrid-memory`` (the settings with which a recurrent PPO
-solved it), for the GRU and the LTC (``--seeds``) and the LSTM and the CfC (one seed); ``--task
+three navigation actions at ``--preset minigrid-memory`` (the reference recurrent PPO's settings
+and model, the view one-hot), for the GRU and the LTC (``--seeds``) and the LSTM and the CfC (one seed); ``--task
 s7``, the default ``MiniGrid-MemoryS7-v0`` (a 7x7 view, 7 actions), for the MLP, the GRU, the LSTM,
 the CfC, the LTC and the CT-RNN.
 
@@ -55,7 +55,7 @@ S7_PPO = dict(
     norm_reward=False,
     critic="same",  # every policy's critic is a network of its own kind, the LTC's too
 )
-S9 = {  # the preset's L = 8 for each; the LTC's critic is its package default, a GRU
+S9 = {  # the preset's L = 8 and its shared core for each: every critic a value head on its policy's cell
     "GRU 256": ("gru", 256, 8, 0),
     "LTC 64": ("ltc", 64, 8, 0),
     "LSTM 256": ("lstm", 256, 8, 1),

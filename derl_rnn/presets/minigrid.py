@@ -1,17 +1,20 @@
-"""MiniGrid's memory task (the ``minigrid`` extra), at the settings with which a recurrent PPO solved
-it; here no policy has learned it yet (experiments/README.md, MiniGrid's memory task).
+"""MiniGrid's memory task (the ``minigrid`` extra): MemoryS9 with a 3x3 view and the three
+navigation actions, at the settings of the reference recurrent PPO that solved it, with its model,
+and with the view one-hot (experiments/README.md, MiniGrid's memory task).
 
-The settings of the reference recurrent PPO "recurrent-ppo-truncated-bptt" (its
-``configs/minigrid.yaml``): MemoryS9, a 3x3 view and the three navigation actions, 16 envs x 256
+The settings of "recurrent-ppo-truncated-bptt" (its ``configs/minigrid.yaml``): 16 envs x 256
 steps, 4 epochs x 8 minibatches, sequences of 8, a constant lr of 2e-4, entropy 0.001, and its
-value-loss weight (0.25 on a squared error without our loss's 1/2, so 0.5 here).
+value-loss weight (0.25 on a squared error without our loss's 1/2, so 0.5 here). Its model: the
+value a head on the policy's core (``critic="shared"``) and ReLU layers of 512 between the core and
+each head, which supply the product that the choice needs (the twin is the XOR of the cue kept and
+the object ahead; a readout linear in both gets no first-order gradient to keep the cue).
 
-The agent reads the view alone, as the reference does (no direction, no mission), and as numbers:
-MiniGrid's symbolic view is a uint8 ``Box(0, 255)`` of object, colour and state codes of at most 10,
-which an image encoder would scale by 1/255 as pixels, leaving the cue (a key's 5 against a ball's
-6) too faint to learn from. Cast to float32 it is a Box that the running normalisation scales to
-unit variance. The reference renders the view to 84x84 pixels instead, at about four times the
-cost of a step and a CNN of 0.75 TFLOP per update.
+The agent reads the view alone, as the reference does (no direction, no mission), one-hot
+(``OneHotPartialObsWrapper``: a bit per object type, colour and state in each cell) and as floats,
+so the running normalisation scales each bit: the cue's bit, off in most steps, comes out large.
+MiniGrid's codes as numbers (a key's 5 against a ball's 6 in one feature) did not teach this model
+the cue even when it was in view at every start; the reference's 84x84 pixels would cost about
+four times a step and a CNN of 0.75 TFLOP per update.
 """
 
 from typing import Any
@@ -23,11 +26,14 @@ PRESETS: dict[str, dict[str, Any]] = {
         env_kwargs={"agent_view_size": 3},
         env_wrappers=[
             "derl_rnn.envs.wrappers:NavigationActions",
+            "minigrid.wrappers:OneHotPartialObsWrapper",
             "minigrid.wrappers:ImgObsWrapper",
             {"gymnasium.wrappers:DtypeObservation": {"dtype": "float32"}},
         ],
         policy="gru",
         units=256,
+        critic="shared",
+        head_units=[512, 512],
         seq_len=8,
         num_envs=16,
         steps_per_env=256,
