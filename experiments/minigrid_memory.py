@@ -1,7 +1,7 @@
 """Memory on MiniGrid (the ``minigrid`` extra): ``--task s9``, MemoryS9 with a 3x3 view and the
 three navigation actions at ``--preset minigrid-memory`` (the reference recurrent PPO's settings
-and model, the view one-hot), for the GRU and the LTC (``--seeds``) and the LSTM and the CfC (one seed); ``--task
-s7``, the default ``MiniGrid-MemoryS7-v0`` (a 7x7 view, 7 actions), for the MLP, the GRU, the LSTM,
+and model, the view one-hot), for the GRU and the LTC (``--seeds``) and the LSTM and the CfC (one
+seed); ``--task s7``, the default ``MiniGrid-MemoryS7-v0`` (a 7x7 view, 7 actions), for the MLP, the GRU, the LSTM,
 the CfC, the LTC and the CT-RNN.
 
 The agent starts in a hallway beside a cue object and must step onto the twin of the cue, one of

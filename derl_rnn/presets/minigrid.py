@@ -11,10 +11,9 @@ the object ahead; a readout linear in both gets no first-order gradient to keep 
 
 The agent reads the view alone, as the reference does (no direction, no mission), one-hot
 (``OneHotPartialObsWrapper``: a bit per object type, colour and state in each cell) and as floats,
-so the running normalisation scales each bit: the cue's bit, off in most steps, comes out large.
-MiniGrid's codes as numbers (a key's 5 against a ball's 6 in one feature) did not teach this model
-the cue even when it was in view at every start; the reference's 84x84 pixels would cost about
-four times a step and a CNN of 0.75 TFLOP per update.
+so the running normalisation scales each bit: the cue's bit, off in most steps, comes out large,
+where as codes a key (5) and a ball (6) differ by one in a single feature. The reference renders
+the view to 84x84 pixels instead, a CNN's cost per step.
 """
 
 from typing import Any
