@@ -2,7 +2,8 @@
 three navigation actions at ``--preset minigrid-memory`` (the reference recurrent PPO's settings
 and model, the view one-hot), for the GRU and the LTC (``--seeds``) and the LSTM and the CfC (one
 seed); ``--task s7``, the default ``MiniGrid-MemoryS7-v0`` (a 7x7 view, 7 actions), for the MLP, the GRU, the LSTM,
-the CfC, the LTC and the CT-RNN.
+the CfC, the LTC and the CT-RNN; ``--task s7-preset``, MemoryS7 with the GRU 256 of the preset, its
+settings and its one-hot view (``--seeds``), for 1M steps.
 
 The agent starts in a hallway beside a cue object and must step onto the twin of the cue, one of
 two objects at the hallway's end; from there the cue is out of view, so a memoryless policy can
@@ -20,7 +21,7 @@ of the first two across seeds with 95% bootstrap intervals (the ``stats`` extra)
 steps/s.
 
     pip install -e ".[minigrid,stats]"
-    python experiments/minigrid_memory.py [--task s9|s7] [--quick | --tiny] [--workers N] [--seeds N]
+    python experiments/minigrid_memory.py [--task s9|s7|s7-preset] [--quick | --tiny] [--workers N] [--seeds N]
         [--policies "GRU 256,LTC 64"] [--steps N]
 """
 
@@ -61,9 +62,20 @@ S9 = {  # the preset's L = 8 and its shared core for each: every critic a value 
     "LSTM 256": ("lstm", 256, 8, 1),
     "CfC 256": ("cfc", 256, 8, 1),
 }
+S7_PRESET = {"GRU 256": ("gru", 256, 8, 0)}
+S7_AT_THE_PRESET = dict(  # the preset's model and view encoding on the default task: 7x7 view, 7 actions
+    env="minigrid:MiniGrid-MemoryS7-v0",
+    env_kwargs={},
+    env_wrappers=[
+        "minigrid.wrappers:OneHotPartialObsWrapper",
+        "minigrid.wrappers:ImgObsWrapper",
+        {"gymnasium.wrappers:DtypeObservation": {"dtype": "float32"}},
+    ],
+)
 TASKS = {  # --task -> (policies, preset, settings, steps at full size, the figure's title)
     "s9": (S9, "minigrid-memory", {}, 2_000_896, "MiniGrid-MemoryS9-v0, 3x3 view, 3 actions"),
     "s7": (S7, "", S7_PPO, 400_384, "MiniGrid-MemoryS7-v0"),
+    "s7-preset": (S7_PRESET, "minigrid-memory", S7_AT_THE_PRESET, 1_003_520, "MiniGrid-MemoryS7-v0 at the preset"),
 }
 
 
@@ -106,9 +118,15 @@ def steps_per_second(run_dir: str) -> float:
 
 def main(argv: list[str] | None = None) -> int:
     p = experiment.parser(__doc__)
-    p.add_argument("--task", choices=TASKS, default="s9", help="s9: the preset's task; s7: MemoryS7's defaults")
-    p.add_argument("--policies", type=experiment.names([*S9, *S7]), default=None, help="labels (default: the task's)")
-    p.add_argument("--steps", type=int, default=0, help="env steps per run (0: the task's, 2M for s9, 400k for s7)")
+    p.add_argument(
+        "--task",
+        choices=TASKS,
+        default="s9",
+        help="s9: the preset's task; s7: MemoryS7 at the s7 settings; s7-preset: MemoryS7 at the preset's",
+    )
+    labels = experiment.names([*S9, *S7, *S7_PRESET])
+    p.add_argument("--policies", type=labels, default=None, help="labels (default: the task's)")
+    p.add_argument("--steps", type=int, default=0, help="env steps per run (0: the task's: 2M, 400k, 1M)")
     p.add_argument("--episodes", type=int, default=100, help="evaluation episodes per final policy")
     args = p.parse_args(argv)
     policies, preset, settings, full, title = TASKS[args.task]

@@ -40,6 +40,8 @@ def test_plan_for_each_state_of_a_run_folder(tmp_path):
     # killed after logging the last update but before checkpointing it: not finished
     late = fake_run(root, "late", 1000, [500, 1000], saved_step=500)
     assert plan(spec("late", 1000), root) == ["--resume", late]
+    assert plan(spec("interrupted", 800), root) == ["--resume", interrupted, "--total-steps", "800"]
+    assert plan(spec("interrupted", 400), root) is None  # past a lowered budget: finished
     assert plan(spec("finished", 2000), root) == ["--resume", os.path.join(root, "finished"), "--total-steps", "2000"]
     empty = fake_run(root, "empty", 1000, [])
     assert plan(spec("empty", 1000), root) == to_argv(

@@ -54,7 +54,8 @@ def plan(spec: RunSpec, root: str) -> list[str] | None:
         if run_folder.saved_step(run_dir) >= total:
             return None
         saved = run_folder.read_config(run_dir)
-        more = [] if saved.total_steps >= total else ["--total-steps", str(total)]
+        # a study's budget, raised or lowered, is the run's total now
+        more = [] if saved.total_steps == total else ["--total-steps", str(total)]
         for name in ("threads", "cores"):  # where it computes now
             if getattr(saved, name) != getattr(spec.config, name):
                 more += [f"--{name}", str(getattr(spec.config, name))]
