@@ -16,7 +16,8 @@ RK4 sub-steps per env step). Each final policy then plays ``--episodes`` episode
 actions (a greedy policy can loop in place forever in MiniGrid). Writes ``ROOT/return.png`` and
 ``ROOT/summary.csv``: per policy and seed the success rate, the mean return, the share of episodes
 in which the cue came into view (at the start or after turning back), the success rate of those
-that saw it at reset and the step at which the mean return of training first reached 0.9; the IQM
+that saw it at reset, the step at which the mean return of training first reached 0.9 and the share
+of the updates from there on at or above it; the IQM
 of the first two across seeds with 95% bootstrap intervals (the ``stats`` extra), and the training
 steps/s.
 
@@ -103,11 +104,16 @@ def play(run_dir: str, episodes: int, seed: int = 10_000) -> tuple[float, float,
     return float(success.mean()), float(np.mean(returns)), float(np.mean(seen)), kept
 
 
-def steps_to(run_dir: str, mean_return: float = 0.9) -> str:
-    """The step at which the mean return of the last 20 episodes first reached ``mean_return`` (the
-    reference's measure: its runs pass 0.9 at 0.33-1.18M steps), '-' where it never did."""
-    step = first_reach(*read_curve(run_dir, "episode_return"), mean_return)
-    return "-" if step is None else f"{step:,.0f}"
+def reached(run_dir: str, mean_return: float = 0.9) -> tuple[str, str]:
+    """(the step at which the mean return of the last 20 episodes first reached ``mean_return``, the
+    reference's measure: its runs pass 0.9 at 0.33-1.18M steps; the share of the updates from there
+    on whose mean stayed at or above it, which tells a policy that holds the task from one that
+    forgets it), each '-' where it never reached it."""
+    steps, returns = read_curve(run_dir, "episode_return")
+    step = first_reach(steps, returns, mean_return)
+    if step is None:
+        return "-", "-"
+    return f"{step:,.0f}", f"{np.mean(returns[steps >= step] >= mean_return):.2f}"
 
 
 def steps_per_second(run_dir: str) -> float:
@@ -173,7 +179,8 @@ def main(argv: list[str] | None = None) -> int:
         ]
         rate = np.median([steps_per_second(d) for d in dirs])
         per_seed = tuple(" ".join(f"{v:.2f}" for v in values) for values in (success, returns, seen, kept))
-        rows.append((label, *per_seed, " ".join(steps_to(d) for d in dirs), *iqm, f"{rate:,.0f}"))
+        first, held = (" ".join(r[i] for r in map(reached, dirs)) for i in range(2))
+        rows.append((label, *per_seed, first, held, *iqm, f"{rate:,.0f}"))
     experiment.write_table(
         os.path.join(root, "summary.csv"),
         (
@@ -183,6 +190,7 @@ def main(argv: list[str] | None = None) -> int:
             "cue seen per seed",
             "success when the cue is in view at reset, per seed",
             "steps to a mean return of 0.9 per seed",
+            "share of the updates from there at 0.9 or above, per seed",
             "IQM success [95% CI]",
             "IQM return [95% CI]",
             "median steps/s",

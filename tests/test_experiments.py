@@ -240,6 +240,17 @@ def test_the_overlap_rule_reads_reach_hold_and_wall_time_from_the_curves(tmp_pat
     assert [passed for _, passed in study.verdict(worse)] == [False, False, False, False]
 
 
+def test_the_memory_study_reads_when_a_run_reached_the_task_and_how_long_it_held_it(tmp_path):
+    import experiments.minigrid_memory as study
+
+    steps = [4096, 8192, 12288, 16384, 20480]
+    _fake_progress(tmp_path / "a", steps, "episode_return", [0.5, 0.92, 0.8, 0.95, 0.9], [1, 2, 3, 4, 5])
+    _fake_progress(tmp_path / "b", steps, "episode_return", [0.5, 0.6, 0.7, 0.8, 0.85], [1, 2, 3, 4, 5])
+    assert study.reached(str(tmp_path / "a")) == ("8,192", "0.75")  # 3 of the 4 updates from its first 0.92
+    assert study.reached(str(tmp_path / "b")) == ("-", "-")
+    assert study.reached(str(tmp_path / "b"), mean_return=0.8) == ("16,384", "1.00")
+
+
 @pytest.mark.slow
 def test_tiny_overlap_study_trains_both_modes_and_judges_the_tasks_run(tmp_path, capsys):
     pytest.importorskip("rliable")
