@@ -35,6 +35,7 @@ from derl_rnn.analysis import stats
 from derl_rnn.analysis.agent import Agent
 from derl_rnn.analysis.curves import first_reach, plot_curves, read_curve
 from derl_rnn.config import ODE_CELLS, OdeOptions
+from derl_rnn.presets import PRESETS
 from derl_rnn.studies import experiment
 
 S7 = {  # label -> kind, units, L, seeds (0: --seeds)
@@ -64,14 +65,11 @@ S9 = {  # the preset's L = 8 and its shared core for each: every critic a value 
     "CfC 256": ("cfc", 256, 8, 1),
 }
 S7_PRESET = {"GRU 256": ("gru", 256, 8, 0)}
+NAVIGATION_ACTIONS = "derl_rnn.envs.wrappers:NavigationActions"  # S9's three actions; MemoryS7 keeps its 7
 S7_AT_THE_PRESET = dict(  # the preset's model and view encoding on the default task: 7x7 view, 7 actions
     env="minigrid:MiniGrid-MemoryS7-v0",
     env_kwargs={},
-    env_wrappers=[
-        "minigrid.wrappers:OneHotPartialObsWrapper",
-        "minigrid.wrappers:ImgObsWrapper",
-        {"gymnasium.wrappers:DtypeObservation": {"dtype": "float32"}},
-    ],
+    env_wrappers=[w for w in PRESETS["minigrid-memory"]["env_wrappers"] if w != NAVIGATION_ACTIONS],
 )
 TASKS = {  # --task -> (policies, preset, settings, steps at full size, the figure's title)
     "s9": (S9, "minigrid-memory", {}, 2_000_896, "MiniGrid-MemoryS9-v0, 3x3 view, 3 actions"),
@@ -179,7 +177,8 @@ def main(argv: list[str] | None = None) -> int:
         ]
         rate = np.median([steps_per_second(d) for d in dirs])
         per_seed = tuple(" ".join(f"{v:.2f}" for v in values) for values in (success, returns, seen, kept))
-        first, held = (" ".join(r[i] for r in map(reached, dirs)) for i in range(2))
+        marks = [reached(d) for d in dirs]
+        first, held = (" ".join(m[i] for m in marks) for i in range(2))
         rows.append((label, *per_seed, first, held, *iqm, f"{rate:,.0f}"))
     experiment.write_table(
         os.path.join(root, "summary.csv"),
