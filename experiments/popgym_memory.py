@@ -28,6 +28,7 @@ from matplotlib.figure import Figure
 from derl_rnn.analysis import stats
 from derl_rnn.analysis.curves import mean_band, read_curve
 from derl_rnn.analysis.figures import save_figure
+from derl_rnn.cli import positive_int
 from derl_rnn.run_folder import is_run, saved_step
 from derl_rnn.studies import experiment
 
@@ -137,35 +138,50 @@ def main(argv: list[str] | None = None) -> int:
         "--envs", type=experiment.names(PAPER), default=list(PAPER), help="POPGym envs (NAME of popgym-NAME-v0)"
     )
     p.add_argument("--policies", type=experiment.names(POLICIES), default=list(POLICIES), help="policies to train")
-    p.add_argument("--steps", type=int, default=500_224, help="env steps per run (a multiple of the preset's 64 envs)")
-    p.add_argument("--long-steps", type=int, default=2_000_896, help=f"env steps per run of {', '.join(LONG)}")
+    p.add_argument(
+        "--steps", type=positive_int, default=500_224, help="env steps per run (a multiple of the preset's 16 envs)"
+    )
+    p.add_argument("--long-steps", type=positive_int, default=2_000_896, help=f"env steps per run of {', '.join(LONG)}")
+    p.add_argument(
+        "--lr",
+        type=float,
+        default=None,
+        help="every run's learning rate, for a control in a --root of its own (default: each policy's own, "
+        "the LTC's 5e-4 and the others' 3e-4)",
+    )
     p.add_argument(
         "--table-only", action="store_true", help="train nothing: the table and figure of the runs finished so far"
     )
     args = p.parse_args(argv)
     root = experiment.root(args, __file__)
+    if args.table_only and not os.path.isdir(root):
+        p.error(f"--root {root}: no such folder, so no runs to tabulate")
     seeds = range(experiment.pick(args, args.seeds, 1, 1))
     envs = experiment.pick(args, args.envs, args.envs, args.envs[:1])
     policies = experiment.pick(args, args.policies, args.policies, args.policies[:2])
-    specs = {
-        (env, label): [
-            experiment.ppo_run(
-                args,
-                f"{env}-{kind}{units}-s{s}",
-                PRESET,
-                env=f"popgym:popgym-{env}-v0",
-                policy=kind,
-                units=units,
-                seed=s,
-                total_steps=experiment.pick(args, args.long_steps if env in LONG else args.steps, 50_176, 512),
-                **({"seq_len": SEQ_LEN[env]} if env in SEQ_LEN and not args.tiny else {}),
-            )
-            for s in seeds
-        ]
-        for env in envs
-        for label, (kind, units) in POLICIES.items()
-        if label in policies
-    }
+    try:  # a value no config takes (--lr 0, or --steps not a multiple of the envs): one line, exit 2
+        specs = {
+            (env, label): [
+                experiment.ppo_run(
+                    args,
+                    f"{env}-{kind}{units}-s{s}",
+                    PRESET,
+                    env=f"popgym:popgym-{env}-v0",
+                    policy=kind,
+                    units=units,
+                    seed=s,
+                    total_steps=experiment.pick(args, args.long_steps if env in LONG else args.steps, 50_176, 512),
+                    **({"seq_len": SEQ_LEN[env]} if env in SEQ_LEN and not args.tiny else {}),
+                    **({} if args.lr is None else {"lr": args.lr}),
+                )
+                for s in seeds
+            ]
+            for env in envs
+            for label, (kind, units) in POLICIES.items()
+            if label in policies
+        }
+    except ValueError as e:
+        p.error(str(e))
     done = finished(root, specs) if args.table_only else experiment.train_groups(args, root, specs)
     groups = {env: {label: done[(env, label)] for label in policies} for env in envs}
     if any(dirs for by_policy in groups.values() for dirs in by_policy.values()):
