@@ -14,6 +14,7 @@ median steps/s) and ``ROOT/curves.png`` (the mean return per env, every policy).
     pip install -e ".[popgym,stats]"
     python experiments/popgym_memory.py --workers 2 --root /work/runs/popgym_memory [--envs A,B] [--policies GRU]
     python experiments/popgym_memory.py --root /work/runs/popgym_memory --table-only   # the runs finished so far
+    python experiments/popgym_memory.py --root ROOT2 --envs CountRecallEasy --policies GRU --lr 5e-4 --seeds 5 # control
 """
 
 from __future__ import annotations

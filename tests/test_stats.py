@@ -25,6 +25,17 @@ def test_iqm_and_interval_by_hand():
 
 
 @needs_rliable
+def test_the_same_runs_give_the_same_interval_and_leave_numpy_s_generator_as_it_was():
+    scores = [-0.58, -0.54, -0.62, -0.55, -0.56]  # five seeds, where draws from an unseeded generator differ
+    np.random.seed(7)
+    before = np.random.get_state()[1].copy()
+    first = [stats.iqm_ci(scores, reps=200) for _ in range(5)]
+    assert all(ci == first[0] for ci in first)
+    assert np.array_equal(np.random.get_state()[1], before)
+    assert stats.iqm_ci(scores, reps=200, seed=1) != first[0]  # the seed is what fixes it
+
+
+@needs_rliable
 def test_performance_profile_figure(tmp_path):
     scores = {"a": np.array([[0.2, 0.9], [0.4, 1.0]]), "b": np.array([[0.1, 0.1], [0.3, 0.2]])}
     path = stats.plot_performance_profile(scores, np.linspace(0, 1, 11), str(tmp_path / "p.png"), "tau", "t", reps=50)

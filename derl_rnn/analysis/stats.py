@@ -13,8 +13,9 @@ installed, and the experiment tables show '-' in these columns without it.
 
 from __future__ import annotations
 
+import contextlib
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 
 import numpy as np
 
@@ -35,12 +36,25 @@ def _runs_by_tasks(scores: np.ndarray | Sequence) -> np.ndarray:
     return x[:, None] if x.ndim == 1 else x
 
 
+@contextlib.contextmanager
+def _numpy_seeded(seed: int) -> Iterator[None]:
+    """numpy's global generator seeded for the block and restored after it: rliable's bootstrap
+    draws its resamples from it (``np.random.choice``) whatever ``random_state`` it is given, so
+    without this the same runs give another interval in each call."""
+    saved = np.random.get_state()
+    np.random.seed(seed)
+    try:
+        yield
+    finally:
+        np.random.set_state(saved)
+
+
 def iqm_ci(scores: np.ndarray | Sequence, reps: int = REPS, seed: int = 0) -> tuple[float, float, float]:
     """(IQM, lower, upper end of its 95% stratified-bootstrap interval) of ``scores``: runs x tasks,
     or one value per run of a single task."""
     from rliable import library, metrics
 
-    with warnings.catch_warnings():  # arch warns of its own future API whenever rliable seeds it
+    with warnings.catch_warnings(), _numpy_seeded(seed):  # arch warns of its future API when rliable seeds it
         warnings.simplefilter("ignore", FutureWarning)
         point, interval = library.get_interval_estimates(
             {"x": _runs_by_tasks(scores)},
@@ -57,7 +71,13 @@ def format_ci(point: float, low: float, high: float, digits: int = 0) -> str:
 
 
 def plot_performance_profile(
-    scores: Mapping[str, np.ndarray], taus: np.ndarray, path: str, xlabel: str, title: str, reps: int = REPS
+    scores: Mapping[str, np.ndarray],
+    taus: np.ndarray,
+    path: str,
+    xlabel: str,
+    title: str,
+    reps: int = REPS,
+    seed: int = 0,
 ) -> str:
     """For each label, the fraction of its runs (runs x tasks) scoring above tau, with its 95%
     stratified-bootstrap band -> the PNG's path."""
@@ -66,9 +86,10 @@ def plot_performance_profile(
 
     from derl_rnn.analysis.figures import save_figure
 
-    profiles, bands = library.create_performance_profile(
-        {k: _runs_by_tasks(v) for k, v in scores.items()}, taus, reps=reps
-    )
+    with _numpy_seeded(seed):
+        profiles, bands = library.create_performance_profile(
+            {k: _runs_by_tasks(v) for k, v in scores.items()}, taus, reps=reps
+        )
     fig = Figure(figsize=(7, 4.5), layout="constrained")
     ax = fig.add_subplot()
     for label in scores:
