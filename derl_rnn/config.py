@@ -27,7 +27,8 @@ from derl_rnn.presets import PRESETS
 # Names of the choices, here so that the command line can check them before TensorFlow loads;
 # derl_rnn.cells and derl_rnn.envs.make implement exactly these.
 ODE_CELLS = ("ltc", "ltc_report", "ltc_tanh", "ltc_synaptic", "ctrnn", "node", "rnnode")
-CELL_KINDS = ("gru", "lstm", "cfc", *ODE_CELLS)  # cfc: closed-form continuous-time, no solver
+CELL_KINDS = ("gru", "lstm", "cfc", "lmu", *ODE_CELLS)
+DT_KINDS = ("cfc", "lmu")  # continuous-time without a solver: closed-form cfc, exactly held lmu; dt only
 POLICY_KINDS = ("mlp", *CELL_KINDS)
 SOLVERS = ("auto", "euler", "rk4", "semi_implicit", "dopri")
 GRADS = ("bptt", "adjoint")
@@ -131,7 +132,9 @@ def env_field(default: str) -> Any:
 
 
 def policy_field(default: str) -> Any:
-    return option(default, "actor network: mlp, gru, lstm, cfc or an ODE cell", choices=POLICY_KINDS)
+    return option(
+        default, "actor network: mlp, gru, lstm, cfc, lmu (Legendre memory unit) or an ODE cell", choices=POLICY_KINDS
+    )
 
 
 def critic_field() -> Any:
@@ -147,8 +150,8 @@ def critic_field() -> Any:
 
 @dataclasses.dataclass(frozen=True)
 class OdeOptions:
-    """How a continuous-time cell integrates over one env step (ignored by mlp, gru and lstm; cfc, which
-    has no solver, takes only ``dt``)."""
+    """How a continuous-time cell integrates over one env step (ignored by mlp, gru and lstm; cfc and
+    lmu, which have no solver, take only ``dt``)."""
 
     solver: str = option(
         "auto",
@@ -169,7 +172,11 @@ class OdeOptions:
     rtol: float = option(1e-3, "dopri's relative tolerance", low=0, low_open=True)
     atol: float = option(1e-3, "dopri's absolute tolerance", low=0, low_open=True)
     dt: float = option(
-        1.0, "length of one env step in the cells' time (cfc: its elapsed time t)", low=0, low_open=True, flag="cell-dt"
+        1.0,
+        "length of one env step in the cells' time (cfc: its elapsed time t; lmu: its window is 64/dt steps)",
+        low=0,
+        low_open=True,
+        flag="cell-dt",
     )
 
     def __post_init__(self) -> None:
@@ -273,7 +280,7 @@ class TrainConfig:
     jit: bool = option(
         True,
         "XLA-compile the act step and the update (not the update of dopri + bptt, "
-        "nor of a CNN before an mlp, gru, lstm or cfc)",
+        "nor of a CNN before an mlp, gru, lstm, cfc or lmu)",
     )
     overlap: bool = option(
         False,
@@ -339,15 +346,15 @@ class TrainConfig:
         return self.policy, self.policy if self.critic == "same" else self.critic
 
     def unused_settings(self) -> dict[str, str]:
-        """Fields this run never reads -> why: the ODE options without an ODE cell (cfc reads only
-        ``dt``), dopri's tolerances with a fixed-step solver, the cart-pole-report reward's penalty
+        """Fields this run never reads -> why: the ODE options without an ODE cell (cfc and lmu
+        read only ``dt``), dopri's tolerances with a fixed-step solver, the cart-pole-report reward's penalty
         with another reward. The command line refuses them unless they are left at their defaults."""
         kinds = set(self.actor_critic)
         nets = f"--policy {self.policy}" + ("" if self.critic == "same" else f" and --critic {self.critic}")
         unused = {}
         if not kinds & set(ODE_CELLS):
             for f in dataclasses.fields(OdeOptions):
-                if f.name != "dt" or "cfc" not in kinds:
+                if f.name != "dt" or not kinds & set(DT_KINDS):
                     unused[f.name] = f"it applies to the ODE cells ({', '.join(ODE_CELLS)}), not to {nets}"
         elif self.ode.solver != "dopri":
             unused.update(dict.fromkeys(("rtol", "atol"), f"it applies to --solver dopri, not {self.ode.solver}"))

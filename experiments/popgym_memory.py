@@ -1,5 +1,6 @@
-"""Memory on POPGym (Morad et al., ICLR 2023): the MLP, the GRU, the LSTM, the CfC and the LTC on
-its memory tasks, at the ``popgym`` preset (the ``popgym`` extra).
+"""Memory on POPGym (Morad et al., ICLR 2023): the MLP, the GRU, the LSTM, the CfC, the LTC and the
+LMU (the paper's best model on RepeatPreviousMedium) on its memory tasks, at the ``popgym`` preset
+(the ``popgym`` extra).
 
 Every POPGym env scales its rewards so that an episode's return lies in [-1, 1]. The paper's
 metric, MMER, is the maximum over training of the mean episodic return; here the mean of the last
@@ -46,7 +47,7 @@ PAPER: dict[str, dict[str, float]] = {  # in the order the study trains them: ta
     "NoisyPositionOnlyCartPoleEasy": {},
     "HigherLowerEasy": {},
     "MineSweeperEasy": {},
-    "RepeatPreviousMedium": {"GRU": -0.32, "LSTM": -0.28},
+    "RepeatPreviousMedium": {"GRU": -0.32, "LSTM": -0.28, "LMU": 0.79},
     "AutoencodeEasy": {"LSTM": -0.31},
     "ConcentrationEasy": {"GRU": -0.04},
 }
@@ -59,6 +60,7 @@ POLICIES = {  # label -> kind, units (the LTC's critic is the package's default 
     "LSTM": ("lstm", 64),
     "CfC": ("cfc", 64),
     "LTC": ("ltc", 64),
+    "LMU": ("lmu", 64),  # a memory of order 64 over a window of 64 steps, POPGym's theta
 }
 PRESET = "popgym"
 

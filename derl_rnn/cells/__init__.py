@@ -5,9 +5,10 @@ Every cell is a Keras layer usable as ``keras.layers.RNN(cell)``: it has a
 ``(output, new_states)``. The policy flattens whatever state structure a cell
 has into one vector, so any Keras RNN cell plugs in here.
 
-The closed-form continuous-time cell (cfc) has no solver: it maps a state to the
-state one env step of length ``dt`` later in one pass, so of the options below it
-takes only dt and, like gru and lstm, ignores the rest.
+The closed-form continuous-time cell (cfc) and the Legendre memory unit (lmu, whose
+linear ODE is solved exactly over the step) have no solver: each maps a state to the
+state one env step of length ``dt`` later in one pass, so of the options below they
+take only dt and, like gru and lstm, ignore the rest.
 
 The ODE cells (``ODE_CELLS``) integrate their ODE over one env step of length ``dt`` as their
 constructor arguments say (``cells/ode.py``): the solver (euler, rk4, semi_implicit [LTC only],
@@ -31,6 +32,7 @@ import keras
 from derl_rnn.cells.cfc import CfCCell
 from derl_rnn.cells.cfc_wired import WiredCfCCell
 from derl_rnn.cells.ctrnn import CTRNNCell
+from derl_rnn.cells.lmu import LMUCell
 from derl_rnn.cells.ltc import LTCCell
 from derl_rnn.cells.ltc_centred import CentredLTCCell
 from derl_rnn.cells.ltc_synaptic import SynapticLTCCell
@@ -47,7 +49,7 @@ ODE_CELLS = {
     "node": NeuralODECell,
     "rnnode": RNNODECell,
 }
-CELL_KINDS = ("gru", "lstm", "cfc", *ODE_CELLS)
+CELL_KINDS = ("gru", "lstm", "cfc", "lmu", *ODE_CELLS)
 WIRED_KINDS = ("ltc", "ltc_synaptic", "cfc")  # the kinds that take a ``wiring``
 
 __all__ = [
@@ -61,6 +63,7 @@ __all__ = [
     "CfCCell",
     "CentredLTCCell",
     "CTRNNCell",
+    "LMUCell",
     "LTCCell",
     "NeuralODECell",
     "RNNODECell",
@@ -73,7 +76,7 @@ def make_cell(
     kind: str, units: int, name: str | None = None, wiring: dict | None = None, **options: Any
 ) -> keras.layers.Layer:
     """Build the cell called ``kind``. ``options`` are an ODE cell's solver, unfolds, grad, rtol, atol
-    and dt (``OdeCell``'s arguments); cfc takes dt, gru and lstm none, but they are checked for every
+    and dt (``OdeCell``'s arguments); cfc and lmu take dt, gru and lstm none, but they are checked for every
     kind. ``name`` (Keras's layer name) makes its variables' paths, which checkpoints key on, stable.
     ``wiring`` (``cells.wiring.make_wiring``'s arguments) wires an LTC, a synaptic LTC or a CfC."""
     checked = resolve(**options)
@@ -92,6 +95,8 @@ def make_cell(
             if wiring is None
             else WiredCfCCell(units, **wired, dt=checked.dt, name=name)
         )
+    if kind == "lmu":
+        return LMUCell(units, dt=checked.dt, name=name)
     if kind in ODE_CELLS:
         return ODE_CELLS[kind](units, name=name, **options, **wired)
     raise ValueError(f"unknown cell {kind!r}; choose from {', '.join(CELL_KINDS)}")
