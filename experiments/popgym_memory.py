@@ -183,8 +183,8 @@ def main(argv: list[str] | None = None) -> int:
             for label, (kind, units) in POLICIES.items()
             if label in policies
         }
-    except ValueError as e:
-        p.error(str(e))
+    except ValueError as e:  # the config names its own flags: say which of ours set them
+        p.error(f"{e} (--steps and --long-steps set each run's --total-steps, --lr its --lr)")
     done = finished(root, specs) if args.table_only else experiment.train_groups(args, root, specs)
     groups = {env: {label: done[(env, label)] for label in policies} for env in envs}
     if any(dirs for by_policy in groups.values() for dirs in by_policy.values()):

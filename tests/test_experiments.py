@@ -134,7 +134,7 @@ def test_experiment_bad_flags_exit_2_with_one_line(tmp_path, capsys):
         (time_to_solve.main, ["--caches", "warm,session"], "--caches warm needs cold"),
         (popgym_memory.main, ["--envs", "RepeatPreviousHard"], "'RepeatPreviousHard' is unknown"),
         (popgym_memory.main, ["--lr", "0"], "--lr must be > 0, got 0"),
-        (popgym_memory.main, ["--steps", "1000"], "--total-steps 1000 is not a multiple of --num-envs 16"),
+        (popgym_memory.main, ["--steps", "1000"], "992 or 1008 (--steps and --long-steps set"),
         (popgym_memory.main, ["--table-only"], "no such folder"),
     ]:
         with pytest.raises(SystemExit) as stop:
