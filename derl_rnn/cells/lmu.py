@@ -28,7 +28,7 @@ THETA = 64.0
 
 
 def legendre_delay(order: int, theta: float) -> tuple[np.ndarray, np.ndarray]:
-    """The continuous delay system's (A, B) of ``order``, (order, order) and (order,), in units of 1/theta."""
+    """dm/dt = (A / theta) m + (B / theta) u of ``order``: (A / theta, B / theta), (order, order) and (order,)."""
     q = np.arange(order, dtype=np.float64)
     i, j = np.meshgrid(q, q, indexing="ij")
     rate = (2 * q + 1)[:, None] / theta
