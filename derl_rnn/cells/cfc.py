@@ -60,6 +60,12 @@ def check_int(name: str, value, least: int) -> int:
     return int(value)
 
 
+def check_positive(name: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not value > 0:
+        raise ValueError(f"{name} must be a number > 0, got {value!r}")
+    return float(value)
+
+
 @keras.saving.register_keras_serializable(package="derl_rnn")
 class CfCCell(keras.layers.Layer):
     """CfC neuron layer; the heads ff1, ff2, t_a, t_b share one fused kernel (one matmul)."""
@@ -79,11 +85,10 @@ class CfCCell(keras.layers.Layer):
     ) -> None:
         super().__init__(**kwargs)
         self.units = self.state_size = self.output_size = check_int("units", units, 1)
-        if not isinstance(dt, numbers.Real) or isinstance(dt, bool) or not dt > 0:
-            raise ValueError(f"dt must be a number > 0, got {dt!r}")
+        self.dt = check_positive("dt", dt)
         if mode not in MODES:
             raise ValueError(f"unknown CfC mode {mode!r}; choose from {', '.join(MODES)}")
-        self.dt, self.mode = float(dt), mode
+        self.mode = mode
         # One backbone layer as wide as the state (ncps: one of 128, sized for its sequence models):
         # a 64-unit cell on a 4-d observation then has 21k weights, 1.6x a 64-unit GRU, where 128 gives 3.1x.
         self.backbone_units = self.units if backbone_units is None else check_int("backbone_units", backbone_units, 1)

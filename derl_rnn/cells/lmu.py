@@ -22,7 +22,7 @@ import numpy as np
 import tensorflow as tf
 from keras import ops
 
-from derl_rnn.cells.cfc import check_int
+from derl_rnn.cells.cfc import check_int, check_positive
 
 THETA = 64.0
 
@@ -53,10 +53,7 @@ class LMUCell(keras.layers.Layer):
         super().__init__(**kwargs)
         self.units = self.output_size = check_int("units", units, 1)
         self.state_size = [self.units, self.units]  # [h, m]
-        for name, value in (("dt", dt), ("theta", theta)):
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
-                raise ValueError(f"{name} must be a number > 0, got {value!r}")
-        self.dt, self.theta = float(dt), float(theta)
+        self.dt, self.theta = check_positive("dt", dt), check_positive("theta", theta)
         self.a_bar, self.b_bar = zero_order_hold(*legendre_delay(self.units, self.theta), self.dt)
 
     def build(self, input_shape) -> None:
