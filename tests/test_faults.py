@@ -397,14 +397,24 @@ def test_ctrl_c_stops_a_studys_runs_with_their_checkpoints_and_starts_no_other(t
         "train_groups(args, sys.argv[1], {'g': [RunSpec(f'r{s}', cfg(s)) for s in range(3)]})"
     )
     launcher = subprocess.Popen(
-        [sys.executable, "-c", script, str(tmp_path)], stdout=subprocess.PIPE, text=True, start_new_session=True
+        [sys.executable, "-c", script, str(tmp_path)],
+        stdout=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+        # a terminal's foreground job: a suite started in the background (`pytest &`) ignores
+        # SIGINT, its children inherit that, and Python then never raises KeyboardInterrupt
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     folder = tmp_path / "r0"
     deadline = time.time() + 180
     while time.time() < deadline and not (run_folder.is_run(str(folder)) and steps(folder)):
         time.sleep(0.1)
     os.killpg(launcher.pid, signal.SIGINT)
-    out, _ = launcher.communicate(timeout=120)
+    try:
+        out, _ = launcher.communicate(timeout=120)
+    except subprocess.TimeoutExpired:  # its runs stop with it (the launcher's death is their signal)
+        launcher.kill()
+        raise
     assert launcher.returncode == 130, out
     assert "interrupted: the runs in flight stop with their checkpoints and no other starts" in out
     assert "r0: trained, exit 130" in out and not (tmp_path / "r1").exists()
