@@ -8,7 +8,7 @@ import pytest
 
 from derl_rnn.analysis import activations, cell_drawing, curves, portraits, responses
 from derl_rnn.analysis.agent import Agent
-from derl_rnn.analysis.failures import failure_rate
+from derl_rnn.analysis.failures import episode_returns, failure_rate
 from derl_rnn.analysis.render import RenderError, render_episode
 from derl_rnn.evaluate import main as evaluate
 from derl_rnn.logger import Logger
@@ -45,12 +45,21 @@ def test_pushing_one_way_fails_every_third_step(pusher, deterministic, runs):
     report = failure_rate(Agent.load(pusher, deterministic=deterministic), runs=runs, steps=128)
     assert report.failures == (42,) * runs and report.total == 42 * runs
     assert report.mean_return == pytest.approx(42 * -3.6 - 1.6)
+    assert report.episode_returns == pytest.approx((-3.6,) * 42 * runs)  # the cut 43rd left out
+
+
+def test_episode_returns_are_cut_at_each_end_and_the_unfinished_one_is_left_out():
+    reward = np.array([1.0, 2.0, 3.0, 4.0, 5.0, 6.0])
+    ended = np.array([False, True, True, False, False, False])
+    assert episode_returns(reward, ended) == [3.0, 3.0]
+    assert episode_returns(reward, np.zeros(6, bool)) == []
 
 
 def test_evaluate_command(pusher, tmp_path, capsys):
     assert evaluate([pusher, "--runs", "2", "--steps", "9"]) == 0
     out = capsys.readouterr().out
     assert "failures per run: 3 3" in out and "total failures: 6 in 2 runs" in out
+    assert "episodes ended: 6, mean episode return -3.60" in out
     assert evaluate([str(tmp_path / "missing")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "is not a run folder" in err[0]

@@ -3,6 +3,9 @@
 Per policy: ``runs`` simulations with different seeds, ``steps`` env steps each; every
 termination is a failure, counted, after which the env resets and the run continues,
 so one run can fail several times. Truncation (the time limit) resets without counting.
+Where an episode ends by reaching its goal or by its own length (POPGym, MiniGrid), a
+termination is no failure: the report's episodes line, the return of each episode that
+ended, is the measure there.
 """
 
 from __future__ import annotations
@@ -20,11 +23,12 @@ RUNS, STEPS = 20, 128
 
 @dataclasses.dataclass(frozen=True)
 class FailureReport:
-    """Failures of each run, and the mean over runs of the reward summed over each run's steps
-    (the reward the policy was trained on)."""
+    """Failures of each run, the mean over runs of the reward summed over each run's steps
+    (the reward the policy was trained on), and the returns of the episodes that ended."""
 
     failures: tuple[int, ...]
     mean_return: float
+    episode_returns: tuple[float, ...] = ()
 
     @property
     def total(self) -> int:
@@ -37,7 +41,14 @@ class FailureReport:
             f"failures per run: {per_run}",
             f"total failures: {self.total} in {len(self.failures)} runs",
             f"mean return per run: {self.mean_return:.2f}",
+            self.episodes_line(),
         ]
+
+    def episodes_line(self) -> str:
+        if not self.episode_returns:
+            return "episodes ended: none within the runs' steps"
+        mean = float(np.mean(self.episode_returns))
+        return f"episodes ended: {len(self.episode_returns)}, mean episode return {mean:.2f}"
 
 
 def failure_rate(agent: Agent, runs: int = RUNS, steps: int = STEPS, seed: int = 0) -> FailureReport:
@@ -45,12 +56,20 @@ def failure_rate(agent: Agent, runs: int = RUNS, steps: int = STEPS, seed: int =
     from derl_rnn.analysis.agent import rollout
 
     env = agent.make_env()
-    failures, returns = [], []
+    failures, returns, episodes = [], [], []
     try:
         for i in range(runs):
             rec = rollout(agent, env, steps, seed=seed + i)
             failures.append(int(rec["terminated"].sum()))
             returns.append(float(rec["reward"].sum()))
+            episodes += episode_returns(rec["reward"], rec["terminated"] | rec["truncated"])
     finally:
         env.close()
-    return FailureReport(tuple(failures), float(np.mean(returns)))
+    return FailureReport(tuple(failures), float(np.mean(returns)), tuple(episodes))
+
+
+def episode_returns(reward: np.ndarray, ended: np.ndarray) -> list[float]:
+    """The summed reward of each episode that ended within one run (the one cut by the run's end left out)."""
+    ends = np.flatnonzero(ended)
+    starts = np.concatenate([[0], ends[:-1] + 1])
+    return [float(reward[a : b + 1].sum()) for a, b in zip(starts, ends)]
