@@ -16,6 +16,7 @@ median steps/s) and ``ROOT/curves.png`` (the mean return per env, every policy).
     python experiments/popgym_memory.py --workers 2 --root /work/runs/popgym_memory [--envs A,B] [--policies GRU]
     python experiments/popgym_memory.py --root /work/runs/popgym_memory --table-only   # the runs finished so far
     python experiments/popgym_memory.py --root ROOT2 --envs CountRecallEasy --policies GRU --lr 5e-4 --seeds 5 # control
+    python experiments/popgym_memory.py --root ROOT3 --envs AutoencodeEasy --policies GRU --seq-len 128  # control
 """
 
 from __future__ import annotations
@@ -153,6 +154,13 @@ def main(argv: list[str] | None = None) -> int:
         "the LTC's 5e-4 and the others' 3e-4)",
     )
     p.add_argument(
+        "--seq-len",
+        type=positive_int,
+        default=None,
+        help="every run's sequence length, for a control in a --root of its own "
+        f"(default: the preset's, and {', '.join(f'{e} {n}' for e, n in SEQ_LEN.items())})",
+    )
+    p.add_argument(
         "--table-only", action="store_true", help="train nothing: the table and figure of the runs finished so far"
     )
     args = p.parse_args(argv)
@@ -175,6 +183,7 @@ def main(argv: list[str] | None = None) -> int:
                     seed=s,
                     total_steps=experiment.pick(args, args.long_steps if env in LONG else args.steps, 50_176, 512),
                     **({"seq_len": SEQ_LEN[env]} if env in SEQ_LEN and not args.tiny else {}),
+                    **({} if args.seq_len is None else {"seq_len": args.seq_len}),
                     **({} if args.lr is None else {"lr": args.lr}),
                 )
                 for s in seeds
@@ -184,7 +193,7 @@ def main(argv: list[str] | None = None) -> int:
             if label in policies
         }
     except ValueError as e:  # the config names its own flags: say which of ours set them
-        p.error(f"{e} (--steps and --long-steps set each run's --total-steps, --lr its --lr)")
+        p.error(f"{e} (--steps and --long-steps set each run's --total-steps, --lr its --lr, --seq-len its --seq-len)")
     done = finished(root, specs) if args.table_only else experiment.train_groups(args, root, specs)
     groups = {env: {label: done[(env, label)] for label in policies} for env in envs}
     if any(dirs for by_policy in groups.values() for dirs in by_policy.values()):

@@ -136,6 +136,7 @@ def test_experiment_bad_flags_exit_2_with_one_line(tmp_path, capsys):
         (popgym_memory.main, ["--lr", "0"], "--lr must be > 0, got 0"),
         (popgym_memory.main, ["--steps", "1000"], "992 or 1008 (--steps and --long-steps set"),
         (popgym_memory.main, ["--table-only"], "no such folder"),
+        (popgym_memory.main, ["--seq-len", "999"], "--seq-len 999 is longer than --steps-per-env 128"),
     ]:
         with pytest.raises(SystemExit) as stop:
             main([*argv, "--root", str(tmp_path / "out")])
