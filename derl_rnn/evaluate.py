@@ -4,8 +4,8 @@ Loads the policy with its normalisation statistics, runs ``--runs`` simulations 
 ``--steps`` env steps with seeds ``--seed, --seed + 1, ...`` (every termination is a
 failure: counted, reset, continued) and prints failures per run, in total, the
 mean return per run, and the number and mean return of the episodes that ended (the
-measure where an episode ends at its goal, as on POPGym and MiniGrid). ``--render DIR`` also writes frames and a GIF of one run where
-MuJoCo can render offscreen. Bad input: one line on stderr, exit status 2.
+measure where an episode ends at its goal, as on POPGym and MiniGrid). ``--render DIR``
+also writes frames and a GIF of one run where MuJoCo can render offscreen. Bad input: one line on stderr, exit status 2.
 """
 
 from __future__ import annotations
