@@ -16,17 +16,19 @@ import sys
 import threading
 
 PR_SET_PDEATHSIG = 1  # prctl's option (linux/prctl.h)
-DIE_WITH_PARENT = "DERL_RNN_DIE_WITH_PARENT"  # set by the studies' launcher for the runs it starts
+DIE_WITH_PARENT = "DERL_RNN_DIE_WITH_PARENT"  # the launcher's pid, set by it for the runs it starts
 LAUNCHER_GONE = signal.SIGUSR1  # not SIGTERM: its repeats must not read as a second stop
 
 
 def die_with_parent() -> None:
     """Where a launcher asks for it (Linux): ``LAUNCHER_GONE`` when the launcher dies. Before the
     training loop listens, its default action ends the process, as SIGTERM's would."""
-    if os.environ.pop(DIE_WITH_PARENT, "") and sys.platform == "linux":
-        parent = os.getppid()
+    launcher = os.environ.pop(DIE_WITH_PARENT, "")
+    if launcher and sys.platform == "linux":
         ctypes.CDLL(None).prctl(PR_SET_PDEATHSIG, LAUNCHER_GONE)
-        if os.getppid() != parent:  # it died before the request was made
+        # a launcher that died during the run's start-up, before the request, left it to init:
+        # its pid, not the parent's now, tells
+        if str(os.getppid()) != launcher:
             os.kill(os.getpid(), LAUNCHER_GONE)
 
 

@@ -24,7 +24,7 @@ from derl_rnn.evaluate import main as evaluate
 from derl_rnn.files import KILL_POINT, TEMP_SUFFIX
 from derl_rnn.logger import read_rows
 from derl_rnn.run import main
-from derl_rnn.stop_signals import LAUNCHER_GONE, StopOnInterrupt
+from derl_rnn.stop_signals import DIE_WITH_PARENT, LAUNCHER_GONE, StopOnInterrupt
 
 TINY = "--env CartPole-v1 --num-envs 2 --steps-per-env 32 --epochs 2 --minibatches 2 --policy gru --units 8".split()
 STEP = 64  # env steps per update at TINY
@@ -443,6 +443,28 @@ def test_the_launchers_death_told_again_is_one_request():
         with pytest.raises(KeyboardInterrupt):  # a stop asked for after it still stops at once
             os.kill(os.getpid(), signal.SIGTERM)
             time.sleep(1)
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="the parent-death signal is Linux's")
+@pytest.mark.parametrize("launcher_waits", [True, False])
+def test_a_launcher_gone_before_its_run_asks_to_die_with_it_still_takes_the_run(tmp_path, launcher_waits):
+    """A run asks for the parent-death signal only after its start-up; a launcher killed before
+    that has already left it to init, which the request alone would never tell."""
+    out = tmp_path / "run.txt"
+    run = (
+        "import time; from derl_rnn.stop_signals import die_with_parent; "
+        f"time.sleep(1); die_with_parent(); open({str(out)!r}, 'w').write('went on')"
+    )
+    launcher = (
+        "import os, subprocess, sys; "
+        f"child = subprocess.Popen([sys.executable, '-c', {run!r}], env={{**os.environ, {DIE_WITH_PARENT!r}: "
+        f"str(os.getpid())}}); print(child.pid); {'child.wait()' if launcher_waits else 'pass'}"
+    )
+    pid = int(subprocess.run([sys.executable, "-c", launcher], capture_output=True, text=True, timeout=60).stdout)
+    deadline = time.time() + 60
+    while time.time() < deadline and os.path.exists(f"/proc/{pid}"):  # init reaps the orphan
+        time.sleep(0.1)
+    assert out.exists() == launcher_waits
 
 
 @contextlib.contextmanager

@@ -106,7 +106,7 @@ def run_to_total(spec: RunSpec, root: str, env: Mapping[str, str], where: str = 
     with open(os.path.join(root, spec.name + ".log"), "a") as log:
         log.write(f"$ python -m derl_rnn.run {' '.join(args)}{f'  # on {where}' if where else ''}\n")
         log.flush()
-        run_env = {**os.environ, **env, DIE_WITH_PARENT: "1"}
+        run_env = {**os.environ, **env, DIE_WITH_PARENT: str(os.getpid())}
         run = subprocess.Popen([*RUN, *args], stdout=log, stderr=subprocess.STDOUT, env=run_env, start_new_session=True)
         told = False
         while True:
