@@ -23,7 +23,7 @@ steps/s.
 
     pip install -e ".[minigrid,stats]"
     python experiments/minigrid_memory.py [--task s9|s7|s7-preset] [--quick | --tiny] [--workers N] [--seeds N]
-        [--policies "GRU 256,LTC 64"] [--steps N]
+        [--policies "GRU 256,LTC 64"] [--steps N] [--anneal-lr]
 """
 
 import os
@@ -132,6 +132,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--policies", type=labels, default=None, help="labels (default: the task's)")
     p.add_argument("--steps", type=int, default=0, help="env steps per run (0: the task's: 2M, 400k, 1M)")
     p.add_argument("--episodes", type=int, default=100, help="evaluation episodes per final policy")
+    p.add_argument(
+        "--anneal-lr",
+        action="store_true",
+        help="every run's lr annealed linearly to 0 (the framework's default; the preset's is constant), "
+        "for a control in a --root of its own",
+    )
     args = p.parse_args(argv)
     policies, preset, settings, full, title = TASKS[args.task]
     chosen = args.policies or list(policies)
@@ -149,6 +155,7 @@ def main(argv: list[str] | None = None) -> int:
                 f"{kind}{units}-s{s}",
                 preset,
                 **settings,
+                **({"anneal_lr": True} if args.anneal_lr else {}),
                 policy=kind,
                 units=units,
                 seq_len=seq_len,

@@ -255,6 +255,24 @@ def test_the_memory_study_reads_when_a_run_reached_the_task_and_how_long_it_held
     assert study.reached(str(tmp_path / "b"), mean_return=0.8) == ("16,384", "1.00")
 
 
+def test_the_memory_studys_anneal_lr_control_anneals_every_run_and_the_preset_does_not(tmp_path, monkeypatch):
+    import experiments.minigrid_memory as study
+
+    launched = {}
+
+    def record(args, root, specs):  # no training: the runs' configs are what this checks
+        launched.update({spec.name: spec.config for group in specs.values() for spec in group})
+        return {label: [] for label in specs}
+
+    monkeypatch.setattr(study.experiment, "train_groups", record)
+    for flags, annealed in (([], False), (["--anneal-lr"], True)):
+        launched.clear()
+        assert study.main(["--tiny", "--root", str(tmp_path), "--policies", "GRU 256,LTC 64", *flags]) == 1
+        assert sorted(launched) == ["gru256-s0", "ltc64-s0"]
+        assert {c.anneal_lr for c in launched.values()} == {annealed}
+        assert {c.lr for c in launched.values()} == {2e-4}
+
+
 @pytest.mark.slow
 def test_tiny_overlap_study_trains_both_modes_and_judges_the_tasks_run(tmp_path, capsys):
     pytest.importorskip("rliable")
