@@ -17,6 +17,7 @@ median steps/s) and ``ROOT/curves.png`` (the mean return per env, every policy).
     python experiments/popgym_memory.py --root /work/runs/popgym_memory --table-only   # the runs finished so far
     python experiments/popgym_memory.py --root ROOT2 --envs CountRecallEasy --policies GRU --lr 5e-4 --seeds 5 # control
     python experiments/popgym_memory.py --root ROOT3 --envs AutoencodeEasy --policies GRU --seq-len 128  # control
+    python experiments/popgym_memory.py --root ROOT4 --envs AutoencodeEasy --policies LMU --seq-len 128 --cell-dt 0.5
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from derl_rnn.analysis import stats
 from derl_rnn.analysis.curves import mean_band, read_curve
 from derl_rnn.analysis.figures import save_figure
 from derl_rnn.cli import positive_int
+from derl_rnn.config import OdeOptions
 from derl_rnn.run_folder import is_run, saved_step
 from derl_rnn.studies import experiment
 
@@ -161,6 +163,13 @@ def main(argv: list[str] | None = None) -> int:
         f"(default: the preset's, and {', '.join(f'{e} {n}' for e, n in SEQ_LEN.items())})",
     )
     p.add_argument(
+        "--cell-dt",
+        type=float,
+        default=None,
+        help="every run's --cell-dt, for a control in a --root of its own (the LMU's window is 64/dt steps; "
+        "default: 1)",
+    )
+    p.add_argument(
         "--table-only", action="store_true", help="train nothing: the table and figure of the runs finished so far"
     )
     args = p.parse_args(argv)
@@ -185,6 +194,7 @@ def main(argv: list[str] | None = None) -> int:
                     **({"seq_len": SEQ_LEN[env]} if env in SEQ_LEN and not args.tiny else {}),
                     **({} if args.seq_len is None else {"seq_len": args.seq_len}),
                     **({} if args.lr is None else {"lr": args.lr}),
+                    **({} if args.cell_dt is None else {"ode": OdeOptions(dt=args.cell_dt)}),
                 )
                 for s in seeds
             ]
@@ -193,7 +203,10 @@ def main(argv: list[str] | None = None) -> int:
             if label in policies
         }
     except ValueError as e:  # the config names its own flags: say which of ours set them
-        p.error(f"{e} (--steps and --long-steps set each run's --total-steps, --lr its --lr, --seq-len its --seq-len)")
+        p.error(
+            f"{e} (--steps and --long-steps set each run's --total-steps, --lr its --lr, --seq-len its --seq-len, "
+            f"--cell-dt its --cell-dt)"
+        )
     done = finished(root, specs) if args.table_only else experiment.train_groups(args, root, specs)
     groups = {env: {label: done[(env, label)] for label in policies} for env in envs}
     if any(dirs for by_policy in groups.values() for dirs in by_policy.values()):

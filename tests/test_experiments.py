@@ -137,6 +137,7 @@ def test_experiment_bad_flags_exit_2_with_one_line(tmp_path, capsys):
         (popgym_memory.main, ["--steps", "1000"], "992 or 1008 (--steps and --long-steps set"),
         (popgym_memory.main, ["--table-only"], "no such folder"),
         (popgym_memory.main, ["--seq-len", "999"], "--seq-len 999 is longer than --steps-per-env 128"),
+        (popgym_memory.main, ["--cell-dt", "-1"], "--cell-dt must be > 0, got -1"),
     ]:
         with pytest.raises(SystemExit) as stop:
             main([*argv, "--root", str(tmp_path / "out")])
