@@ -36,8 +36,9 @@ class StopOnInterrupt:
     """While active, the first SIGINT, SIGTERM (what schedulers send before a kill), SIGHUP (a
     closed terminal) or ``LAUNCHER_GONE`` only sets ``requested`` and ``signum`` (the loop then
     stops at its next clean point); a second SIGINT, SIGTERM or SIGHUP raises KeyboardInterrupt
-    where the program is. Outside the main thread, where Python cannot install handlers, the
-    signals keep their defaults."""
+    where the program is. A SIGHUP ignored when it starts (``nohup``) stays ignored: the run was
+    asked to outlive its terminal. Outside the main thread, where Python cannot install handlers,
+    the signals keep their defaults."""
 
     SIGNALS = {
         signal.SIGINT: "Ctrl-C",
@@ -51,7 +52,9 @@ class StopOnInterrupt:
 
     def __enter__(self) -> StopOnInterrupt:
         if threading.current_thread() is threading.main_thread():
-            self.previous = {s: signal.signal(s, self._handle) for s in self.SIGNALS}
+            nohup = signal.getsignal(signal.SIGHUP) == signal.SIG_IGN
+            listened = [s for s in self.SIGNALS if not (nohup and s == signal.SIGHUP)]
+            self.previous = {s: signal.signal(s, self._handle) for s in listened}
         return self
 
     def _handle(self, signum, frame) -> None:

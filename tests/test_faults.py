@@ -433,6 +433,20 @@ def test_the_second_stop_signal_stops_at_once(signum):
             time.sleep(1)  # the handler runs between bytecodes; this gives it a place to
 
 
+def test_a_run_under_nohup_outlives_its_terminals_sighup_and_still_stops_on_the_others():
+    ignored = signal.signal(signal.SIGHUP, signal.SIG_IGN)  # what nohup hands the run
+    try:
+        with StopOnInterrupt() as stop:
+            os.kill(os.getpid(), signal.SIGHUP)
+            time.sleep(0.1)
+            assert not stop.requested
+            os.kill(os.getpid(), signal.SIGTERM)
+            assert stop.requested and stop.signum == signal.SIGTERM
+        assert signal.getsignal(signal.SIGHUP) == signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGHUP, ignored)
+
+
 def test_the_launchers_death_told_again_is_one_request():
     """Linux sends the parent-death signal once for each of the launcher's threads that exits."""
     with StopOnInterrupt() as stop:
