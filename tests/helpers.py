@@ -4,12 +4,18 @@ import os
 
 import keras
 import numpy as np
+import pytest
 import tensorflow as tf
 
 from derl_rnn.cli import parse_config
 from derl_rnn.config import TrainConfig
 from derl_rnn.run_folder import write_config, write_spaces
 from derl_rnn.trainer import Trainer
+
+
+def requires_extra(extra: str, module: str):
+    """``module``, or a skip that names the setup.py extra which installs it."""
+    return pytest.importorskip(module, reason=f"needs the extra '{extra}' (pip install -e \".[{extra}]\")")
 
 
 def config(*flags: str) -> TrainConfig:

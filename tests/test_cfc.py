@@ -13,6 +13,7 @@ from derl_rnn.cells.cfc import MODES, CfCCell
 from derl_rnn.cells.cfc_wired import LAYERS, WiredCfCCell
 from derl_rnn.cells.wiring import make_wiring
 from tests import helpers
+from tests.helpers import requires_extra
 
 N_IN, UNITS, BATCH, SEQ = 3, 4, 2, 3
 SHAPES = [(0, None), (1, 5), (2, 3)]  # (backbone_layers, backbone_units)
@@ -180,7 +181,7 @@ def test_matches_ncps_with_copied_weights(mode, layers):
     ff1/ff2, so it is compared with NcpsKerasFlavour (the tanh itself is checked against
     numpy above).
     """
-    pytest.importorskip("ncps")
+    requires_extra("compare", "ncps")
     from ncps.keras import CfCCell as NcpsCfCCell
 
     keras.utils.set_random_seed(0)
@@ -291,7 +292,7 @@ def test_wired_matches_ncps_with_copied_weights(wiring, mode, monkeypatch):
     """ncps.keras.WiredCfCCell of the same wiring with random weights, copied over: the same outputs
     and states (ours hold each neuron at its index, theirs layer by layer). ncps.keras masks W1 and
     W2 by the signed polarity, ours by its size: the copy carries the sign."""
-    ncps_keras = pytest.importorskip("ncps.keras")
+    ncps_keras = requires_extra("compare", "ncps.keras")
     from ncps import wirings
 
     monkeypatch.setattr(CfCCell, "ff_activation", staticmethod(lambda v: v))  # as NcpsKerasFlavour

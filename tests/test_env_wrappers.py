@@ -19,7 +19,7 @@ from derl_rnn.run import main
 from derl_rnn.run_folder import read_config, write_config
 from derl_rnn.spaces import obs_parts
 from derl_rnn.trainer import Trainer
-from tests.helpers import config
+from tests.helpers import config, requires_extra
 
 OFFSET = "tests.test_env_wrappers:Offset"
 TWO = json.dumps([OFFSET, {OFFSET: {"shift": 10.0}}])
@@ -132,7 +132,7 @@ def test_a_trained_run_s_evaluation_makes_the_wrapped_env(tmp_path):
 
 @pytest.mark.parametrize("side", [3, 5])
 def test_minigrid_s_view_size_wrapper_gives_a_view_the_cnn_takes(side):
-    pytest.importorskip("minigrid")
+    requires_extra("minigrid", "minigrid")
     view = json.dumps([{"minigrid.wrappers:ViewSizeWrapper": {"agent_view_size": side}}])
     env = make_env(EnvSpec.of(config(*MEMORY, "--env-wrappers", view)))
     assert env.observation_space["image"].shape == (side, side, 3)
@@ -142,7 +142,7 @@ def test_minigrid_s_view_size_wrapper_gives_a_view_the_cnn_takes(side):
 
 
 def test_navigation_actions_are_minigrid_s_left_right_and_forward():
-    pytest.importorskip("minigrid")
+    requires_extra("minigrid", "minigrid")
     env = make_env(EnvSpec.of(config(*MEMORY, "--env-wrappers", json.dumps([NAVIGATION]))))
     plain = gym.make("MiniGrid-MemoryS9-v0")
     assert env.action_space == gym.spaces.Discrete(3)
@@ -158,7 +158,7 @@ def test_navigation_actions_are_minigrid_s_left_right_and_forward():
 
 
 def test_memory_cue_in_view_starts_every_episode_seeing_the_cue():
-    pytest.importorskip("minigrid")
+    requires_extra("minigrid", "minigrid")
     wrappers = json.dumps([CUE_IN_VIEW, "minigrid.wrappers:ImgObsWrapper"])
     env = make_env(EnvSpec.of(config(*MEMORY[:2], "--env-wrappers", wrappers)))
     task = env.unwrapped

@@ -5,9 +5,9 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from tests.helpers import trainer
+from tests.helpers import requires_extra, trainer
 
-pytest.importorskip("envpool")
+requires_extra("envpool", "envpool")
 
 from derl_rnn.envs.envpool import EnvPoolEnvs  # noqa: E402
 from derl_rnn.envs.pipeline import EnvPipeline  # noqa: E402

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from derl_rnn.analysis import stats
+from tests.helpers import requires_extra
 
 PNG = b"\x89PNG"
 # script -> (files under ROOT, {CSV: its first column, one row per run or setting})
@@ -63,7 +64,7 @@ def test_tiny_experiment_writes_its_figures_and_tables(script, tmp_path):
 
 @pytest.mark.slow
 def test_tiny_minigrid_memory_study_writes_its_figure_and_table(tmp_path):
-    pytest.importorskip("minigrid")
+    requires_extra("minigrid", "minigrid")
     import experiments.minigrid_memory as study
 
     # the preset's task: a 3x3 view as numbers, and the navigation actions' wrapper
@@ -87,7 +88,7 @@ def test_tiny_minigrid_memory_study_writes_its_figure_and_table(tmp_path):
 
 @pytest.mark.slow
 def test_tiny_popgym_memory_study_writes_its_figure_and_table(tmp_path):
-    pytest.importorskip("popgym")
+    requires_extra("popgym", "popgym")
     import experiments.popgym_memory as study
 
     assert study.main(["--tiny", "--root", str(tmp_path), "--envs", "RepeatPreviousEasy"]) == 0
@@ -225,7 +226,7 @@ def _fake_progress(run_dir, steps, curve, values, times):
 
 
 def test_the_overlap_rule_reads_reach_hold_and_wall_time_from_the_curves(tmp_path):
-    pytest.importorskip("rliable")
+    requires_extra("stats", "rliable")
     import experiments.overlap_study as study
 
     steps = [50_000, 100_000, 150_000]
@@ -257,6 +258,7 @@ def test_the_memory_study_reads_when_a_run_reached_the_task_and_how_long_it_held
 
 
 def test_the_memory_studys_anneal_lr_control_anneals_every_run_and_the_preset_does_not(tmp_path, monkeypatch):
+    requires_extra("minigrid", "minigrid")  # the preset's configs name MiniGrid's env and wrappers
     import experiments.minigrid_memory as study
 
     launched = {}
@@ -276,7 +278,7 @@ def test_the_memory_studys_anneal_lr_control_anneals_every_run_and_the_preset_do
 
 @pytest.mark.slow
 def test_tiny_overlap_study_trains_both_modes_and_judges_the_tasks_run(tmp_path, capsys):
-    pytest.importorskip("rliable")
+    requires_extra("stats", "rliable")
     import experiments.overlap_study as study
 
     assert study.main(["--tiny", "--root", str(tmp_path), "--tasks", "cartpole-mlp"]) == 0

@@ -16,7 +16,7 @@ from derl_rnn.analysis.agent import Agent
 from derl_rnn.config import ODE_CELLS
 from derl_rnn.export import ONNX_FILE, main
 from derl_rnn.run_folder import write_config
-from tests.helpers import config, saved_run
+from tests.helpers import config, requires_extra, saved_run
 
 STEPS = 1000
 PROBES = 256  # a batch of observations and states
@@ -177,8 +177,8 @@ def test_exported_policy_answers_a_batch_as_the_agent_probes_it(exported, case):
 
 @pytest.mark.parametrize("case", case_params())
 def test_onnx_runtime_acts_as_the_saved_model(exported, case):
-    pytest.importorskip("tf2onnx")
-    ort = pytest.importorskip("onnxruntime")
+    requires_extra("onnx", "tf2onnx")
+    ort = requires_extra("onnx", "onnxruntime")
     _, out_dir, roll = exported[case]
     session = ort.InferenceSession(os.path.join(out_dir, ONNX_FILE), providers=["CPUExecutionProvider"])
     assert [i.name for i in session.get_inputs()] == ["obs", "state"]

@@ -25,6 +25,7 @@ from derl_rnn.files import KILL_POINT, TEMP_SUFFIX
 from derl_rnn.logger import read_rows
 from derl_rnn.run import main
 from derl_rnn.stop_signals import DIE_WITH_PARENT, LAUNCHER_GONE, StopOnInterrupt
+from tests.helpers import requires_extra
 
 TINY = "--env CartPole-v1 --num-envs 2 --steps-per-env 32 --epochs 2 --minibatches 2 --policy gru --units 8".split()
 STEP = 64  # env steps per update at TINY
@@ -302,7 +303,7 @@ def test_a_resume_after_the_envs_observation_grew_names_the_observation(tmp_path
 )
 def test_an_unknown_env_is_refused_before_tensorflow_loads(tmp_path, env, needle):
     if env.startswith("MiniGrid"):
-        pytest.importorskip("minigrid")
+        requires_extra("minigrid", "minigrid")
     code = (
         "import sys; from derl_rnn.run import main; code = main(sys.argv[1:]); print(code, 'tensorflow' in sys.modules)"
     )
@@ -425,12 +426,18 @@ def test_ctrl_c_stops_a_studys_runs_with_their_checkpoints_and_starts_no_other(t
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
 def test_the_second_stop_signal_stops_at_once(signum):
-    with StopOnInterrupt() as stop:
-        os.kill(os.getpid(), signum)
-        assert stop.requested and stop.signum == signum
-        with pytest.raises(KeyboardInterrupt):
+    # a terminal's foreground job: the signal at its default action, whatever the suite inherited
+    # (under nohup SIGHUP comes in ignored, and stays so: the test below)
+    inherited = signal.signal(signum, signal.SIG_DFL)
+    try:
+        with StopOnInterrupt() as stop:
             os.kill(os.getpid(), signum)
-            time.sleep(1)  # the handler runs between bytecodes; this gives it a place to
+            assert stop.requested and stop.signum == signum
+            with pytest.raises(KeyboardInterrupt):
+                os.kill(os.getpid(), signum)
+                time.sleep(1)  # the handler runs between bytecodes; this gives it a place to
+    finally:
+        signal.signal(signum, inherited)
 
 
 def test_a_run_under_nohup_outlives_its_terminals_sighup_and_still_stops_on_the_others():

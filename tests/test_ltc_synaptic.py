@@ -13,7 +13,13 @@ import tensorflow as tf
 
 from derl_rnn.cells import SynapticLTCCell, make_cell
 from derl_rnn.cells.ltc_synaptic import POSITIVE_WEIGHTS, RANGES
-from tests.helpers import assert_keras_file_round_trip, directional_derivatives, loss_and_grads, np_integrate
+from tests.helpers import (
+    assert_keras_file_round_trip,
+    directional_derivatives,
+    loss_and_grads,
+    np_integrate,
+    requires_extra,
+)
 
 N_IN, UNITS, BATCH, SEQ = 3, 4, 2, 3
 SOLVERS = ("euler", "rk4", "semi_implicit", "dopri")
@@ -296,7 +302,7 @@ WIRED = {  # our wiring arguments -> ncps's wiring of the same arguments
 
 
 def ncps_wiring(name):
-    pytest.importorskip("ncps")
+    requires_extra("compare", "ncps")
     from ncps import wirings
 
     return eval(WIRED[name][1], vars(wirings))  # noqa: S307 - a literal of this file
@@ -347,7 +353,7 @@ def test_masked_weights_stay_zero_through_training(positive):
 def ncps_twin(units=UNITS, unfolds=6, wiring=None):
     """An ncps.keras LTCCell (fully connected, or ``WIRED[wiring]``) and our cell with its weights
     copied, both float32."""
-    ncps_keras = pytest.importorskip("ncps.keras")
+    ncps_keras = requires_extra("compare", "ncps.keras")
     from ncps.wirings import FullyConnected
 
     keras.utils.set_random_seed(3)

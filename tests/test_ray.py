@@ -17,8 +17,9 @@ from derl_rnn.config import ReinforceConfig
 from derl_rnn.files import KILL_POINT
 from derl_rnn.studies.launcher import launch
 from derl_rnn.studies.runs import RunSpec
+from tests.helpers import requires_extra
 
-pytest.importorskip("ray.tune")
+requires_extra("ray", "ray.tune")
 if not os.environ.get("DERL_RNN_CLUSTER_TESTS"):  # #10: the cluster tests may have a run of their own
     pytest.skip(
         "starts a two-node Ray cluster (about 80 s): DERL_RNN_CLUSTER_TESTS=1 runs it, as .ci/run does",

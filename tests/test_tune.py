@@ -13,8 +13,9 @@ import pytest
 from derl_rnn.config import PPOConfig
 from derl_rnn.studies import runs
 from derl_rnn.studies import search as tune
+from tests.helpers import requires_extra
 
-optuna = pytest.importorskip("optuna")
+optuna = requires_extra("tune", "optuna")
 FIXED = ["--", "--num-envs", "2", "--steps-per-env", "64", "--epochs", "1", "--minibatches", "2", "--jit", "false"]
 
 
