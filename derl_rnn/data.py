@@ -68,13 +68,14 @@ class Rollout:
 
 @dataclasses.dataclass
 class SequenceBatch:
-    """``S`` sequences of length ``L`` cut from a rollout: padded at their ends, never spanning two
-    episodes. The algorithm-specific targets are None where an algorithm does not use them."""
+    """``S`` windows of ``L`` steps of each env's stream (``trajectory.cut_sequences``), which may
+    span episodes. The algorithm-specific targets are None where an algorithm does not use them."""
 
     obs: ObsArray  # (S, L, ...), or a dict of them
     action: Array  # (S, L) or (S, L, A)
     mask: Array  # (S, L) float: 1 on real steps, 0 on padding
-    state0: Array  # (S, H) the stored inner state at each sequence's first step
+    state: Array  # (S, L, H) the inner state stored at each step
+    restart: Array  # (S, L) float: 1 where the training pass takes ``state`` (a window's or an episode's first step)
     ret: Array  # (S, L) return targets
     logp: Array | None = None  # (S, L) log-prob at collection (PPO)
     value: Array | None = None  # (S, L) value at collection (PPO; REINFORCE with a critic)
@@ -89,10 +90,11 @@ class SequenceBatch:
 
     @classmethod
     def gather(cls, rollout: Rollout, seq_len: int, **per_step: np.ndarray) -> SequenceBatch:
-        """Gather (T, N, ...) per-step arrays (``obs`` and ``action`` from the rollout, plus
-        ``per_step``) into (S, L, ...) sequences with their mask and first state."""
-        idx, mask = trajectory.cut_sequences(rollout.done, rollout.valid, seq_len)
+        """Gather (T, N, ...) per-step arrays (``obs``, ``action`` and ``state`` from the rollout,
+        plus ``per_step``) into (S, L, ...) windows with their mask and restarts."""
+        idx, mask, restart = trajectory.cut_sequences(rollout.done, rollout.valid, seq_len)
         flat = lambda a: a.reshape((a.shape[0] * a.shape[1],) + a.shape[2:])  # noqa: E731
         gather = lambda a: flat(a)[idx]  # noqa: E731
-        arrays = {k: map_obs(gather, v) for k, v in {"obs": rollout.obs, "action": rollout.action, **per_step}.items()}
-        return cls(**arrays, mask=mask.astype(np.float32), state0=flat(rollout.state)[idx[:, 0]])
+        per_step = {"obs": rollout.obs, "action": rollout.action, "state": rollout.state, **per_step}
+        arrays = {k: map_obs(gather, v) for k, v in per_step.items()}
+        return cls(**arrays, mask=mask.astype(np.float32), restart=restart.astype(np.float32))

@@ -46,8 +46,6 @@ class RecurrentCore(keras.layers.Layer):
             self.cell = make_cell(kind, units, name=f"{self.name}_cell", wiring=wiring, **options)
             size = self.cell.state_size
             self.sizes = [size] if isinstance(size, int) else list(size)
-            # a loop, not unrolled: the same speed, and XLA compiles a loop much faster than its unrolling
-            self.rnn = keras.layers.RNN(self.cell, return_sequences=True, name=f"{self.name}_rnn")
 
     @property
     def state_size(self) -> int:
@@ -61,21 +59,53 @@ class RecurrentCore(keras.layers.Layer):
             x = layer(x)
         return x
 
+    def step(self, obs: tf.Tensor, states: list[tf.Tensor]) -> tuple[tf.Tensor, list[tf.Tensor]]:
+        """One time step of the cell on its state's parts: (B, D), [(B, S_i)] -> (B, H), [(B, S_i)]."""
+        out, new = self.cell(obs, states)
+        return out, list(new) if isinstance(new, (list, tuple)) else [new]
+
     def advance(self, obs: tf.Tensor, state: tf.Tensor) -> tuple[tf.Tensor, tf.Tensor]:
         """One time step: (B, D), (B, S) -> features (B, H), next state (B, S)."""
         if self.kind == "mlp":
             return self.mlp(obs), state
-        out, new = self.cell(obs, self._split(state))
-        new = new if isinstance(new, (list, tuple)) else [new]
-        return out, tf.concat(list(new), axis=-1)
+        out, new = self.step(obs, self._split(state))
+        return out, tf.concat(new, axis=-1)
 
-    def unroll(self, obs: tf.Tensor, state: tf.Tensor) -> tf.Tensor:
-        """(B, L, D) from initial state (B, S) -> features (B, L, H)."""
-        if self.kind == "mlp":
-            return self.mlp(obs)
-        if obs.shape[1] == 1:  # the report's L = 1: one time step, no loop
-            return self.advance(obs[:, 0], state)[0][:, None]
-        return self.rnn(obs, initial_state=self._split(state))
+
+def unroll(cores: list[RecurrentCore], obs: tf.Tensor, states: list[tf.Tensor], restart: tf.Tensor) -> list[tf.Tensor]:
+    """Cores over the same features (B, L, D) -> each core's features (B, L, H_i); the recurrent
+    ones in one loop over time, each taking its stored state (B, L, S_i) where ``restart`` (B, L)
+    is 1 (a window's first step and each episode's first) and carrying its own elsewhere.
+
+    At a PPO minibatch's small batches an iteration's fixed costs are most of its time, so the
+    cores share one loop, the state stays split into its parts inside it, and the cells' weights
+    are read once before it: a variable read inside the loop is a new tensor at every iteration,
+    which the gradient keeps and copies at every iteration."""
+    length = obs.shape[1]
+    loop = [i for i, core in enumerate(cores) if core.kind != "mlp"]
+    feats = [core.mlp(obs) if core.kind == "mlp" else None for core in cores]
+    if length == 1:  # the report's L = 1: one time step, no loop
+        for i in loop:
+            feats[i] = cores[i].advance(obs[:, 0], states[i][:, 0])[0][:, None]
+        return feats
+    time_major = lambda x: tf.transpose(x, [1, 0, *range(2, len(x.shape))])  # noqa: E731
+    xs, restart = time_major(obs), time_major(restart[..., None] > 0)
+    stored = [[time_major(p) for p in cores[i]._split(states[i])] for i in loop]
+
+    def body(t, parts, outs):
+        for n, i in enumerate(loop):
+            here = [tf.where(restart[t], s[t], p) for s, p in zip(stored[n], parts[n])]
+            out, parts[n] = cores[i].step(xs[t], here)
+            outs[n] = outs[n].write(t, out)
+        return t + 1, parts, outs
+
+    start = (0, [[s[0] for s in parts] for parts in stored], [tf.TensorArray(obs.dtype, length) for _ in loop])
+    weights = [w for i in loop for w in cores[i].cell.weights]
+    with keras.StatelessScope(state_mapping=[(w, tf.identity(w.value)) for w in weights]):
+        _, _, outs = tf.while_loop(lambda t, *_: t < length, body, start, maximum_iterations=length)
+    for i, ta in zip(loop, outs):
+        feats[i] = tf.transpose(ta.stack(), [1, 0, 2])
+    return feats
 
 
 def _check_wiring(units: int, wiring: dict) -> None:
@@ -211,15 +241,17 @@ class ActorCritic(keras.Model):
         vfeat, sc = self.critic.advance(x, sc)
         return params, self.value_of(vfeat), tf.concat([sa, sc], -1)
 
-    def forward_sequences(self, obs, state: tf.Tensor) -> tuple[tf.Tensor, tf.Tensor]:
-        """Training pass over sequences (B, L, ...) from their stored first states -> (params, values)."""
+    def forward_sequences(self, obs, state: tf.Tensor, restart: tf.Tensor) -> tuple[tf.Tensor, tf.Tensor]:
+        """Training pass over sequences (B, L, ...) with the inner state stored at each step (B, L, S),
+        taken where ``restart`` (B, L) is 1 -> (params, values)."""
         sa, sc = tf.split(state, self._split_at, axis=-1)
         x = self.obs_encoder(obs)
-        feat = self.actor.unroll(x, sa)
-        params = self.policy_params(feat)
+        cores = [self.actor, self.critic] if self.critic else [self.actor]
+        feats = unroll(cores, x, [sa, sc][: len(cores)], restart)
+        params = self.policy_params(feats[0])
         if not self.has_critic:
             return params, tf.zeros(tf.shape(x)[:2])
-        return params, self.value_of(self.critic.unroll(x, sc) if self.critic else feat)
+        return params, self.value_of(feats[-1])  # a shared critic reads the actor's features
 
     def make_act(
         self, generator: tf.random.Generator, deterministic: bool = False, jit: bool = True

@@ -78,21 +78,26 @@ def standardize_per_episode(x: np.ndarray, ids: np.ndarray, valid: np.ndarray) -
     return ((v - mean[i]) / (np.sqrt(var[i]) + 1e-8)).reshape(x.shape).astype(np.float32)
 
 
-def cut_sequences(done: np.ndarray, valid: np.ndarray, seq_len: int) -> tuple[np.ndarray, np.ndarray]:
-    """Cut every env's stream at episode boundaries into chunks of ``seq_len``.
+def cut_sequences(
+    done: np.ndarray, valid: np.ndarray, seq_len: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Cut every env's stream into windows of ``seq_len`` steps, across episode boundaries.
 
-    Returns ``idx`` (S, L) of flat indices ``t * N + n`` into the rollout and ``mask``
-    (S, L), true on real steps. Padding sits at the end of a sequence and points at
-    index 0 (masked). A sequence never spans two episodes; ``idx[:, 0]`` is each
-    sequence's first step, whose stored inner state it starts from.
+    Returns ``idx`` (S, L) of flat indices ``t * N + n`` into the rollout, ``mask`` (S, L), true
+    on real steps (padding past the rollout's end, or where a step is not valid, points at index
+    0), and ``restart`` (S, L): true at each window's first step and at each episode's first step
+    inside it, where the training pass takes the stored inner state instead of carrying its own.
+    Windows run env by env in time order; one without a valid step is left out. Every window has
+    the same length, so the windows of a rollout are as many as its steps allow, whatever its
+    episodes: the update's shapes never change and no window is padding at an episode's end.
     """
     T, N = done.shape
-    pos = _positions(done)
-    first = (pos % seq_len == 0) & valid
-    flat = np.arange(T)[:, None] * N + np.arange(N)[None, :]
-    first_e, pos_e, valid_e, flat_e = first.T.ravel(), pos.T.ravel(), valid.T.ravel(), flat.T.ravel()
-    seq_id = np.cumsum(first_e) - 1
-    idx = np.full((int(first_e.sum()), seq_len), -1, dtype=np.int64)
-    idx[seq_id[valid_e], pos_e[valid_e] % seq_len] = flat_e[valid_e]
-    mask = idx >= 0
-    return np.where(mask, idx, 0), mask
+    t = np.arange(-(-T // seq_len) * seq_len)  # the stream's steps, padded to whole windows
+    clipped = np.minimum(t, T - 1)
+    first = np.ones_like(done, dtype=bool)
+    first[1:] = done[:-1]
+    flat = (clipped[None, :] * N + np.arange(N)[:, None]).reshape(-1, seq_len)
+    mask = ((t < T)[None, :] & valid.T[:, clipped]).reshape(-1, seq_len)
+    restart = (first.T[:, clipped] | (t % seq_len == 0)[None, :]).reshape(-1, seq_len)
+    keep = mask.any(axis=1)
+    return np.where(mask, flat, 0)[keep], mask[keep], restart[keep]

@@ -38,7 +38,8 @@ def one_update() -> dict[str, np.ndarray]:
         obs=f32(S, L, OBS) * mask[..., None],
         action=f32(S, L, 2),
         mask=mask,
-        state0=f32(S, policy.state_size) * 0.5,
+        state=np.repeat(f32(S, 1, policy.state_size) * 0.5, L, axis=1),  # read at the first step alone
+        restart=np.eye(1, L, dtype=np.float32).repeat(S, 0),
         ret=f32(S, L),
         logp=f32(S, L) - 2.0,
         value=f32(S, L),

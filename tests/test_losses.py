@@ -16,7 +16,8 @@ def batch(**extra):
     return SequenceBatch(
         obs=zeros[..., None],
         action=zeros,
-        state0=zeros[:, :0],
+        state=zeros[..., None][..., :0],
+        restart=zeros,
         mask=tf.constant(MASK),
         **{k: tf.constant(v, tf.float32) for k, v in extra.items()},
     )
@@ -105,8 +106,8 @@ def test_reinforce_with_a_critic_weighs_by_return_minus_value_and_learns_the_val
 def test_minibatches_cover_every_sequence_once_per_epoch_with_padding_spread_thin():
     from derl_rnn.algs.ppo import minibatch_indices, minibatch_size, round_up
 
-    assert [round_up(n) for n in (3, 8, 9, 15, 17, 33, 64, 65, 1000)] == [4, 8, 12, 16, 20, 40, 64, 80, 1024]
-    assert len({round_up(n) for n in range(8, 12)}) == 2  # L > 1: a drifting count meets few shapes
+    assert [round_up(n) for n in (1, 3, 8, 9, 15, 17, 33, 64, 65, 1000)] == [1, 3, 8, 10, 16, 20, 40, 64, 80, 1024]
+    assert len({round_up(n) for n in range(9, 13)}) == 2  # a count that drifts by a few meets few shapes
     rng = np.random.default_rng(0)
     for n, m in [(2048, 32), (343, 32), (70, 4), (5, 8)]:
         idx = minibatch_indices(n, m, 3, rng, minibatch_size(n, m))

@@ -63,18 +63,18 @@ def test_standardize_per_episode():
     np.testing.assert_allclose(z[:, 0], [-1, 1, -1.2247449, 0, 1.2247449], rtol=1e-5)
 
 
-def test_sequences_cut_at_episode_boundaries_and_pad():
+def test_sequences_are_windows_across_episodes_restarting_at_each_episodes_first_step():
     # two envs, T=7, L=3. env0: episode ends at t=1, next one at t=6 (last step);
     # env1: one episode running over the whole rollout (longer than it)
     T, N, L = 7, 2, 3
     done = np.zeros((T, N), bool)
     done[1, 0] = done[6, 0] = True
-    idx, mask = trajectory.cut_sequences(done, np.ones((T, N), bool), L)
+    idx, mask, restart = trajectory.cut_sequences(done, np.ones((T, N), bool), L)
     flat = lambda t, n: t * N + n
     expected = [
-        [flat(0, 0), flat(1, 0), -1],  # episode shorter than L
-        [flat(2, 0), flat(3, 0), flat(4, 0)],
-        [flat(5, 0), flat(6, 0), -1],  # ends on the last step
+        [flat(0, 0), flat(1, 0), flat(2, 0)],  # spans the end of the first episode
+        [flat(3, 0), flat(4, 0), flat(5, 0)],
+        [flat(6, 0), -1, -1],  # the rollout's end: padding
         [flat(0, 1), flat(1, 1), flat(2, 1)],
         [flat(3, 1), flat(4, 1), flat(5, 1)],
         [flat(6, 1), -1, -1],
@@ -82,16 +82,20 @@ def test_sequences_cut_at_episode_boundaries_and_pad():
     np.testing.assert_array_equal(np.where(mask, idx, -1), expected)
     assert mask.sum() == T * N  # every real step exactly once, padding never counts
     assert (idx[~mask] == 0).all()
+    # the stored state is taken at each window's first step and at t=2, env0's second episode's first
+    np.testing.assert_array_equal(restart & mask, [[1, 0, 1], [1, 0, 0], [1, 0, 0], [1, 0, 0], [1, 0, 0], [1, 0, 0]])
 
 
 def test_sequences_drop_invalid_tail_steps():
     done = np.array([[0], [1], [0], [0]], bool)
     valid = np.array([[1], [1], [0], [0]], bool)
-    idx, mask = trajectory.cut_sequences(done, valid, 4)
+    idx, mask, _ = trajectory.cut_sequences(done, valid, 4)
     np.testing.assert_array_equal(np.where(mask, idx, -1), [[0, 1, -1, -1]])
+    idx, mask, _ = trajectory.cut_sequences(done, valid, 2)  # a window of no valid step is left out
+    np.testing.assert_array_equal(np.where(mask, idx, -1), [[0, 1]])
 
 
-def test_gathered_batch_takes_each_sequences_stored_first_state():
+def test_gathered_batch_takes_each_steps_stored_state_and_restarts():
     T, N = 4, 1
     done = np.array([[0], [1], [0], [0]], bool)
     state = np.arange(T * N * 2, dtype=np.float32).reshape(T, N, 2)
@@ -111,8 +115,9 @@ def test_gathered_batch_takes_each_sequences_stored_first_state():
         last_value=np.zeros(N, np.float32),
     )
     batch = SequenceBatch.gather(rollout, 3, ret=obs[..., 0] * 10)
-    np.testing.assert_array_equal(batch.state0, [state[0, 0], state[2, 0]])
-    np.testing.assert_array_equal(batch.obs[..., 0], [[0, 1, 0], [2, 3, 0]])
-    np.testing.assert_array_equal(batch.ret, [[0, 10, 0], [20, 30, 0]])
-    np.testing.assert_array_equal(batch.mask, [[1, 1, 0], [1, 1, 0]])
-    assert len(batch) == 2 and set(batch.arrays()) == {"obs", "action", "mask", "state0", "ret"}
+    np.testing.assert_array_equal(batch.state, state[[[0, 1, 2], [3, 0, 0]], 0])
+    np.testing.assert_array_equal(batch.restart, [[1, 0, 1], [1, 0, 0]])  # t=2 begins an episode
+    np.testing.assert_array_equal(batch.obs[..., 0], [[0, 1, 2], [3, 0, 0]])
+    np.testing.assert_array_equal(batch.ret, [[0, 10, 20], [30, 0, 0]])
+    np.testing.assert_array_equal(batch.mask, [[1, 1, 1], [1, 0, 0]])
+    assert len(batch) == 2 and set(batch.arrays()) == {"obs", "action", "mask", "state", "restart", "ret"}

@@ -43,7 +43,7 @@ def batch_signature(arrays: dict[str, np.ndarray]) -> dict[str, tf.TensorSpec]:
 
 def policy_terms(policy: ActorCritic, batch: SequenceBatch) -> tuple[tf.Tensor, tf.Tensor, tf.Tensor]:
     """Log-prob of the taken actions, entropy and value along every sequence step."""
-    params, values = policy.forward_sequences(batch.obs, batch.state0)
+    params, values = policy.forward_sequences(batch.obs, batch.state, batch.restart)
     dist = policy.dist(params)
     return dist.log_prob(batch.action), dist.entropy(), values
 

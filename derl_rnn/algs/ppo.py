@@ -75,9 +75,9 @@ def ppo_loss(
 
 
 def round_up(n: int) -> int:
-    """Round up to 3 significant bits, and to a multiple of 4 at least: at most 1/4 more, and
-    a rollout whose sequence count drifts by a few tens of percent meets only 2-3 shapes."""
-    step = 1 << max(2, n.bit_length() - 3)
+    """Round up to 3 significant bits: at most 1/4 more, and a rollout with a few more or fewer
+    sequences (the last one, cut short by the budget) meets only 2-3 shapes."""
+    step = 1 << max(0, n.bit_length() - 3)
     return -(-n // step) * step
 
 
@@ -134,6 +134,7 @@ class PPO(Algorithm):
         n = len(batch)
         self.size = max(self.size, minibatch_size(n, c.minibatches))
         perms = minibatch_indices(n, c.minibatches, c.epochs, rng, self.size)
+        perms = perms[(perms < n).any(axis=1)]  # a minibatch of padding alone (n < minibatches) would still step Adam
         # the batch grows to minibatches x size too: XLA compiles for the shapes of all inputs
         fill = perms.shape[1] * c.minibatches - n
         pad = lambda v: np.concatenate([v, np.zeros((fill,) + v.shape[1:], v.dtype)])  # noqa: E731
@@ -143,7 +144,6 @@ class PPO(Algorithm):
     def compile(self, arrays: dict[str, np.ndarray]) -> Callable:
         c, policy, opt = self.cfg, self.policy, self.optimizer
         variables = policy.trainable_variables
-        nothing = lambda: {name: tf.zeros(()) for name in self.metrics}  # noqa: E731
 
         def step(mb: SequenceBatch) -> dict[str, tf.Tensor]:
             with tf.GradientTape() as tape:
@@ -157,12 +157,10 @@ class PPO(Algorithm):
             jit_compile=c.jit and policy.xla_update,
         )
         def update(arrays, perms):
-            total = nothing()
+            total = {name: tf.zeros(()) for name in self.metrics}
             for i in tf.range(tf.shape(perms)[0]):
-                mb = SequenceBatch(**tf.nest.map_structure(functools.partial(tf.gather, indices=perms[i]), arrays))
-                # a minibatch of padding alone (fewer sequences than minibatches) must not step Adam
-                out = tf.cond(tf.reduce_sum(mb.mask) > 0, functools.partial(step, mb), nothing)
+                out = step(SequenceBatch(**tf.nest.map_structure(functools.partial(tf.gather, indices=perms[i]), arrays)))
                 total = {name: total[name] + out[name] for name in self.metrics}
-            return {name: v / float(c.epochs * c.minibatches) for name, v in total.items()}
+            return {name: v / tf.cast(tf.shape(perms)[0], tf.float32) for name, v in total.items()}
 
         return update
