@@ -238,8 +238,8 @@ class TrainConfig:
     steps_per_env: int = option(128, "rollout length per env and update", low=1)
     seq_len: int = option(
         1,
-        "L: 1 = inner states fed back as observations (the report); >1 = truncated BPTT "
-        "over chunks of L from each chunk's stored first state (the blog)",
+        "L: 1 = inner states fed back as observations (the report); >1 = truncated BPTT over windows of "
+        "L steps of each env's stream, from the stored state at each window's and each episode's first step (the blog)",
         low=1,
     )
     reset_state: bool = option(
@@ -416,7 +416,7 @@ class ReinforceConfig(TrainConfig):
     num_envs: int = option(1, "envs in the vector env; each plays one episode per update", low=1)
     total_steps: int = option(500_000, "env steps to train for", low=1)
     steps_per_env: int = option(500, "the cap on one episode's length", low=1)
-    seq_len: int = option(10, "L: the length of the masked sequences an episode is cut into", low=1)
+    seq_len: int = option(10, "L: the length of the masked windows each episode is cut into", low=1)
     save_every: int = option(10, "checkpoint every N updates (and at the end)", low=1)
     norm_obs: bool = option(False, "running observation normalisation (its statistics are checkpointed)")
     lr_decay: float = option(0.9, "learning-rate factor every --lr-decay-every updates", low=0)

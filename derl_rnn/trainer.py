@@ -156,7 +156,7 @@ class Trainer:
             )
 
     def iterate(self) -> tuple[dict, list]:
-        """One update: collect, cut into sequences, update (with ``--overlap``, the update on the
+        """One update: collect, cut into windows, update (with ``--overlap``, the update on the
         rollout collected during the last one, while the next is collected). -> (metrics, episodes
         that ended in the rollout it trained on)."""
         if self.overlap:

@@ -78,9 +78,7 @@ def standardize_per_episode(x: np.ndarray, ids: np.ndarray, valid: np.ndarray) -
     return ((v - mean[i]) / (np.sqrt(var[i]) + 1e-8)).reshape(x.shape).astype(np.float32)
 
 
-def cut_sequences(
-    done: np.ndarray, valid: np.ndarray, seq_len: int
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def cut_sequences(done: np.ndarray, valid: np.ndarray, seq_len: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Cut every env's stream into windows of ``seq_len`` steps, across episode boundaries.
 
     Returns ``idx`` (S, L) of flat indices ``t * N + n`` into the rollout, ``mask`` (S, L), true

@@ -24,6 +24,11 @@ from derl_rnn.config import ReinforceConfig
 from derl_rnn.studies import experiment
 from derl_rnn.studies.runs import RunSpec
 
+try:  # imported by the tests, experiments/ is a package; run as a script, the script's folder is on sys.path
+    from experiments.results import run_seed, stamp, write_rows
+except ImportError:
+    from results import run_seed, stamp, write_rows
+
 BLOG_CLAIM = 100  # steps per episode after training
 # the best trial of experiments/spaces/acrobot_reinforce.json (150k steps a trial), rounded
 BASELINE = dict(
@@ -51,6 +56,7 @@ def mean_length_at_the_end(run_dir: str, total: int) -> float:
 def main(argv: list[str] | None = None) -> int:
     p = experiment.parser(__doc__)
     p.add_argument("--settings", type=experiment.names(SETTINGS), default=list(SETTINGS), help="settings to train")
+    p.add_argument("--results-csv", default=None, help="also add the rows to this CSV of experiments/results.py")
     args = p.parse_args(argv)
     root = experiment.root(args, __file__)
     steps = experiment.pick(args, full=500_000, quick=20_000, tiny=1_000)
@@ -95,6 +101,16 @@ def main(argv: list[str] | None = None) -> int:
         )
     header = ("run", "iterations", "mean episode length, last 20 episodes", "mean episode length, last fifth")
     experiment.write_table(os.path.join(root, "final.csv"), header, rows)
+    if args.results_csv:
+        label = {os.path.basename(d): SETTINGS[name][0] for name, runs in dirs.items() for d in runs}
+        metrics = ("updates", "final_length", "mean_length_last_fifth")
+        results = [
+            dict(env="Acrobot-v1", model=label[run], seed=run_seed(run), steps=steps, metric=m, value=v)
+            for run, *values in rows
+            for m, v in zip(metrics, values)
+            if v == v  # NaN: no episode ended in the last fifth
+        ]
+        write_rows(args.results_csv, stamp(results))
     return 0
 
 

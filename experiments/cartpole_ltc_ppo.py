@@ -22,10 +22,16 @@ import numpy as np
 from derl_rnn.analysis.curves import plot_curves
 from derl_rnn.studies import experiment
 
+try:  # imported by the tests, experiments/ is a package; run as a script, the script's folder is on sys.path
+    from experiments.results import iqm_rows, run_seed, stamp, write_rows
+except ImportError:
+    from results import iqm_rows, run_seed, stamp, write_rows
+
 
 def main(argv: list[str] | None = None) -> int:
     p = experiment.parser(__doc__)
     experiment.add_ltcs_flag(p)
+    p.add_argument("--results-csv", default=None, help="also add the rows to this CSV of experiments/results.py")
     args = p.parse_args(argv)
     root = experiment.root(args, __file__)
     steps = experiment.pick(args, full=400_000, quick=20_000, tiny=512)
@@ -46,9 +52,14 @@ def main(argv: list[str] | None = None) -> int:
             title="InvertedPendulum-v5, report's reward: episode length (max 1000)",
         )
     )
-    rows = []
+    rows, results = [], []
     for label, dirs in groups.items():
         reached, finals = experiment.seed_results(dirs)
+        where = dict(env="InvertedPendulum-v5", model=label, steps=steps)  # a seed that never reached 950: no row
+        for d, r, f in zip(dirs, reached, finals):
+            results += [dict(where, seed=run_seed(d), metric="final_length", value=f)]
+            results += [dict(where, seed=run_seed(d), metric="steps_to_950", value=r)] if r is not None else []
+        results += iqm_rows("steps_to_950", [steps if r is None else r for r in reached], **where)
         hits = [r for r in reached if r is not None]
         rows.append(
             (
@@ -72,6 +83,8 @@ def main(argv: list[str] | None = None) -> int:
         ),
         rows,
     )
+    if args.results_csv and results:
+        write_rows(args.results_csv, stamp(results))
     experiment.stats_note()
     return 0 if any(groups.values()) else 1
 

@@ -38,6 +38,11 @@ from derl_rnn.config import ODE_CELLS, OdeOptions
 from derl_rnn.presets import PRESETS
 from derl_rnn.studies import experiment
 
+try:  # imported by the tests, experiments/ is a package; run as a script, the script's folder is on sys.path
+    from experiments.results import iqm_rows, run_seed, stamp, write_rows
+except ImportError:
+    from results import iqm_rows, run_seed, stamp, write_rows
+
 S7 = {  # label -> kind, units, L, seeds (0: --seeds)
     "MLP 2x64": ("mlp", 64, 1, 0),
     "GRU 64": ("gru", 64, 16, 0),
@@ -102,16 +107,35 @@ def play(run_dir: str, episodes: int, seed: int = 10_000) -> tuple[float, float,
     return float(success.mean()), float(np.mean(returns)), float(np.mean(seen)), kept
 
 
-def reached(run_dir: str, mean_return: float = 0.9) -> tuple[str, str]:
+def reached_at(run_dir: str, mean_return: float = 0.9) -> tuple[float, float] | None:
     """(the step at which the mean return of the last 20 episodes first reached ``mean_return``, the
     reference's measure: its runs pass 0.9 at 0.33-1.18M steps; the share of the updates from there
     on whose mean stayed at or above it, which tells a policy that holds the task from one that
-    forgets it), each '-' where it never reached it."""
+    forgets it), None where it never reached it."""
     steps, returns = read_curve(run_dir, "episode_return")
     step = first_reach(steps, returns, mean_return)
-    if step is None:
-        return "-", "-"
-    return f"{step:,.0f}", f"{np.mean(returns[steps >= step] >= mean_return):.2f}"
+    return None if step is None else (step, float(np.mean(returns[steps >= step] >= mean_return)))
+
+
+def reached(run_dir: str, mean_return: float = 0.9) -> tuple[str, str]:
+    """``reached_at`` as the table's cells, each '-' where it never reached ``mean_return``."""
+    at = reached_at(run_dir, mean_return)
+    return ("-", "-") if at is None else (f"{at[0]:,.0f}", f"{at[1]:.2f}")
+
+
+def result_rows(where: dict, dirs: list[str], played: list[tuple], rate: float) -> list[dict]:
+    """experiments/results.py's rows of one policy: per seed what ``play`` and ``reached_at`` measure
+    (none where a seed never reached 0.9, or no start showed the cue), the IQMs of the success rate and
+    the mean return with their 95% intervals (with the stats extra) and the median steps/s."""
+    rows = [dict(where, metric="steps_per_s", value=rate)] if rate == rate else []  # NaN: no progress row
+    names = ("success_rate", "mean_return", "cue_seen", "cue_kept")
+    for d, values in zip(dirs, played):
+        at = reached_at(d) or (None, None)
+        measured = zip(names + ("steps_to_return_0.9", "share_held"), (*values, *at))
+        rows += [dict(where, seed=run_seed(d), metric=m, value=v) for m, v in measured if v is not None and v == v]
+    for i, metric in enumerate(names[:2]):
+        rows += iqm_rows(metric, [p[i] for p in played], **where)
+    return rows
 
 
 def steps_per_second(run_dir: str) -> float:
@@ -132,6 +156,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--policies", type=labels, default=None, help="labels (default: the task's)")
     p.add_argument("--steps", type=int, default=0, help="env steps per run (0: the task's: 2M, 400k, 1M)")
     p.add_argument("--episodes", type=int, default=100, help="evaluation episodes per final policy")
+    p.add_argument("--results-csv", default=None, help="also add the rows to this CSV of experiments/results.py")
     p.add_argument(
         "--anneal-lr",
         action="store_true",
@@ -172,7 +197,7 @@ def main(argv: list[str] | None = None) -> int:
     title += ": mean return of the last 20 episodes"
     print(plot_curves(groups, os.path.join(root, "return.png"), y="episode_return", title=title))
     reps = experiment.pick(args, stats.REPS, stats.REPS, 100)
-    rows = []
+    rows, results = [], []
     for label, dirs in groups.items():
         if not dirs:
             continue
@@ -187,6 +212,11 @@ def main(argv: list[str] | None = None) -> int:
         marks = [reached(d) for d in dirs]
         first, held = (" ".join(m[i] for m in marks) for i in range(2))
         rows.append((label, *per_seed, first, held, *iqm, f"{rate:,.0f}"))
+        model = label + (", the preset" if args.task == "s7-preset" else "") + (", lr annealed to 0" * args.anneal_lr)
+        where = dict(env=TASKS[args.task][4].split()[0].rstrip(","), model=model, steps=steps)
+        results += result_rows(where, dirs, played, rate)
+    if args.results_csv and results:
+        write_rows(args.results_csv, stamp(results))
     experiment.write_table(
         os.path.join(root, "summary.csv"),
         (

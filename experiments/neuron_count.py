@@ -27,6 +27,11 @@ from derl_rnn.cli import positive_int
 from derl_rnn.run_folder import kept_steps
 from derl_rnn.studies import experiment
 
+try:  # imported by the tests, experiments/ is a package; run as a script, the script's folder is on sys.path
+    from experiments.results import run_seed, stamp, write_rows
+except ImportError:
+    from results import run_seed, stamp, write_rows
+
 
 def plot_failures(points: list[tuple[str, int, int]], path: str, runs: int, steps: int) -> str:
     """Scatter of (group, neuron count, total failures), a group being an LTC and a budget: one colour
@@ -67,6 +72,7 @@ def main(argv: list[str] | None = None) -> int:
     neurons = "neuron counts, comma-separated (default: 5,6,7,8,16,32)"
     p.add_argument("--neurons", type=experiment.positive_ints, default=(), help=neurons)
     experiment.add_ltcs_flag(p)
+    p.add_argument("--results-csv", default=None, help="also add the rows to this CSV of experiments/results.py")
     args = p.parse_args(argv)
     root = experiment.root(args, __file__)
     steps = args.total_steps or experiment.pick(args, full=400_000, quick=20_000, tiny=256)
@@ -92,6 +98,19 @@ def main(argv: list[str] | None = None) -> int:
                 rows.append((experiment.LTCS[kind], n, f"{budget:,}", os.path.basename(d), step or steps, report.total))
     header = ("policy", "neurons", "budget", "run", "checkpoint step", "failures")
     experiment.write_table(os.path.join(root, "failures.csv"), header, rows)
+    if args.results_csv and rows:  # steps: the checkpoint's, which the budget's row measures
+        results = [
+            dict(
+                env="InvertedPendulum-v5",
+                model=f"{ltc} {n}",
+                seed=run_seed(run),
+                steps=step,
+                metric="failures",
+                value=f,
+            )
+            for ltc, n, _, run, step, f in rows
+        ]
+        write_rows(args.results_csv, stamp(results))
     if rows:
         points = [(f"{ltc}, {b}", n, f) for ltc, n, b, _, _, f in rows]
         print(plot_failures(points, os.path.join(root, "failures.png"), runs, eval_steps))

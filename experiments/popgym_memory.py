@@ -37,6 +37,11 @@ from derl_rnn.config import OdeOptions
 from derl_rnn.run_folder import is_run, saved_step
 from derl_rnn.studies import experiment
 
+try:  # imported by the tests, experiments/ is a package; run as a script, the script's folder is on sys.path
+    from experiments.results import iqm_rows, run_seed, stamp, write_rows
+except ImportError:
+    from results import iqm_rows, run_seed, stamp, write_rows
+
 # env (popgym-NAME-v0) -> the paper's MMER for the models its appendix table lists (as quoted in the
 # issue that asked for this study; "-" in our table where it lists none of ours)
 PAPER: dict[str, dict[str, float]] = {  # in the order the study trains them: target (a)'s rows first, LONG last
@@ -50,6 +55,10 @@ PAPER: dict[str, dict[str, float]] = {  # in the order the study trains them: ta
     "NoisyPositionOnlyCartPoleEasy": {},
     "HigherLowerEasy": {},
     "MineSweeperEasy": {},
+    "BattleshipEasy": {},
+    "MultiarmedBanditEasy": {},
+    "PositionOnlyPendulumEasy": {},
+    "NoisyPositionOnlyPendulumEasy": {},
     "RepeatPreviousMedium": {"GRU": -0.32, "LSTM": -0.28, "LMU": 0.79},
     "AutoencodeEasy": {"LSTM": -0.31},
     "ConcentrationEasy": {"GRU": -0.04},
@@ -119,6 +128,40 @@ def summarise(args, groups: dict[str, dict[str, list[str]]]) -> list[tuple]:
     return rows
 
 
+def short(x: float) -> str:
+    mantissa, exponent = f"{x:e}".split("e")
+    return f"{float(mantissa):g}e{int(exponent)}"  # 0.0005 -> 5e-4, as the results page writes rates
+
+
+def control(args) -> str:
+    """', --lr 5e-4 --seq-len 128': this invocation's control flags, which its rows' model names."""
+    flags = [
+        f"--lr {short(args.lr)}" if args.lr is not None else "",
+        f"--seq-len {args.seq_len}" if args.seq_len else "",
+        f"--cell-dt {args.cell_dt:g}" if args.cell_dt else "",
+    ]
+    return ", " + " ".join(f for f in flags if f) if any(flags) else ""
+
+
+def result_rows(args, groups: dict[str, dict[str, list[str]]], specs: dict) -> list[dict]:
+    """experiments/results.py's rows: per seed the MMER and final return; per env and policy their IQMs
+    with 95% intervals (with the stats extra) and the median steps/s."""
+    rows = []
+    for env, by_policy in groups.items():
+        for label, dirs in by_policy.items():
+            where = dict(
+                env=f"popgym-{env}", model=label + control(args), steps=specs[env, label][0].config.total_steps
+            )
+            if not dirs:
+                continue
+            seeds = [run_seed(d) for d in dirs]
+            for metric, values in zip(("mmer", "final_return"), zip(*(mmer_and_final(d) for d in dirs))):
+                rows += [dict(where, seed=s, metric=metric, value=v) for s, v in zip(seeds, values)]
+                rows += iqm_rows(metric, list(values), **where)
+            rows.append(dict(where, metric="steps_per_s", value=float(np.median([steps_per_second(d) for d in dirs]))))
+    return stamp(rows)
+
+
 HEADER = ("env", "policy", "paper MMER", "MMER per seed", "IQM MMER [95% CI]", "IQM final return [95% CI]", "steps/s")
 
 
@@ -172,6 +215,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--table-only", action="store_true", help="train nothing: the table and figure of the runs finished so far"
     )
+    p.add_argument(
+        "--results-csv",
+        default=None,
+        help="also add the rows to this CSV of experiments/results.py (experiments/results/popgym.csv; "
+        "popgym_controls.csv with --lr, --seq-len or --cell-dt)",
+    )
     args = p.parse_args(argv)
     root = experiment.root(args, __file__)
     if args.table_only and not os.path.isdir(root):
@@ -214,6 +263,8 @@ def main(argv: list[str] | None = None) -> int:
     rows = summarise(args, groups)
     experiment.write_table(os.path.join(root, "summary.csv"), HEADER, rows)
     write_markdown(os.path.join(root, "summary.md"), rows)
+    if args.results_csv and rows:
+        write_rows(args.results_csv, result_rows(args, groups, specs))
     experiment.stats_note()
     return 0 if rows else 1
 

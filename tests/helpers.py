@@ -109,8 +109,8 @@ def loss_and_grads(cell, seq, x0):
 
 
 def assert_sequences_replay_the_rollout(t: Trainer, steps: int = 40) -> None:
-    """The training pass over the cut, padded sequences gives the log-probs and values the rollout
-    recorded: stored states, resets at episode starts, cutting and padding all agree."""
+    """The training pass over the windows gives the log-probs and values the rollout recorded:
+    stored states, restarts at episode starts, cutting and padding all agree."""
     from derl_rnn.algs.algorithm import policy_terms
 
     t.runner.reset(seed=0)

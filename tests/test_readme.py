@@ -1,4 +1,4 @@
-"""Every code block of the READMEs (DOCS) that a user would run, run or parsed here.
+"""Every code block of the documents (DOCS) that a user would run, run or parsed here.
 
 The blocks are read from the Markdown when the tests are collected, so a snippet that breaks fails
 the suite. A fence's tag says what a block is:
@@ -12,6 +12,11 @@ the suite. A fence's tag says what a block is:
   ``python experiments/X.py ARGS``: the same for the script; ``pip install`` names only extras that
   setup.py has; ``python -m pytest`` names only test files that exist. A command no rule knows fails.
 - ``text``: output, layouts and synopses; never run.
+
+A command or snippet that names an extra (``minigrid``, ``popgym``, ``onnx``, ``derl_rnn.tune``, ``--backend
+ray``, ...) skips without that extra, naming it (``tests.helpers.requires_extra``); with every extra installed
+(.ci/run's second stage) each one is checked. Every link between the documents must land on a file and a
+heading, and every script in experiments/ must have its entry in the experiments' guides.
 
 The blocks that train are marked ``slow``; the quick loop (``-m "not slow"``) parses every command.
 """
@@ -34,7 +39,21 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-DOCS = ("README.md", "experiments/README.md", "experiments/benchmarks/README.md")
+DOCS = ("README.md", "experiments/README.md", "experiments/benchmarks/README.md", "experiments/DECISIONS.md")
+GUIDES = ("experiments/README.md", "experiments/benchmarks/README.md")  # how to run every script in experiments/
+LONGEST = {"README.md": 200, "experiments/README.md": 250}  # lines: a guide, not a lab notebook
+WIDEST = 200  # characters in a line of any of DOCS
+# the setup.py extras a command or snippet needs when it names one, and the module each installs
+EXTRA_MODULES = {
+    "minigrid": "minigrid",
+    "popgym": "popgym",
+    "onnx": "tf2onnx",
+    "ray": "ray",
+    "tune": "optuna",
+    "stats": "rliable",
+    "envpool": "envpool",
+    "compare": "ncps",
+}
 TAGS = ("python", "sh", "text")
 TINY_STEPS = 256  # a multiple of every --num-envs a snippet may use
 PLACEHOLDERS = ("RUN_DIR", "OUT_DIR")
@@ -128,7 +147,24 @@ def anchor(heading: str) -> str:
     return re.sub(r"[^\w\- ]", "", heading.strip().lower()).replace(" ", "-")
 
 
-def test_links_between_the_two_readmes_land():
+def test_docs_stay_guides():
+    for doc in DOCS:
+        lines = (ROOT / doc).read_text().splitlines()
+        assert len(lines) <= LONGEST.get(doc, len(lines)), f"{doc}: {len(lines)} lines, more than {LONGEST[doc]}"
+        wide = [n for n, line in enumerate(lines, 1) if len(line) > WIDEST]
+        assert not wide, f"{doc}: lines {wide} are wider than {WIDEST} characters"
+
+
+def test_every_experiment_script_is_in_the_guides():
+    text = "".join((ROOT / doc).read_text() for doc in GUIDES)
+    scripts = sorted(
+        p.name for folder in ("experiments", "experiments/benchmarks") for p in (ROOT / folder).glob("*.py")
+    )
+    missing = [name for name in scripts if f"{name}`" not in text and f"/{name}" not in text]
+    assert not missing, f"{missing}: say in {' or '.join(GUIDES)} what each answers, its command and where it writes"
+
+
+def test_links_between_the_docs_land():
     for doc in DOCS:
         text = (ROOT / doc).read_text()
         for target, fragment in re.findall(r"\]\(([^)#\s]*)(?:#([^)\s]*))?\)", text):
@@ -231,11 +267,33 @@ def setup_extras() -> set[str]:
     raise AssertionError("setup.py has no extras_require dict")
 
 
+def extras_named(text: str) -> list[str]:
+    """The extras of EXTRA_MODULES that ``text`` names as a word: ``minigrid:...``, ``--preset popgym``,
+    ``derl_rnn.tune``, ``--onnx``, ``--backend ray``."""
+    return [extra for extra in EXTRA_MODULES if re.search(rf"(?<![A-Za-z]){extra}(?![A-Za-z])", text)]
+
+
+def require_extras(text: str) -> None:
+    """Skip, naming the extra, unless every extra that ``text`` names is installed."""
+    from tests.helpers import requires_extra
+
+    for extra in extras_named(text):
+        requires_extra(extra, EXTRA_MODULES[extra])
+
+
+def test_extras_are_named_as_setup_py_has_them():
+    assert set(EXTRA_MODULES) <= setup_extras()
+    assert extras_named("python -m derl_rnn.run --preset minigrid-memory --policy gru") == ["minigrid"]
+    assert extras_named("python -m derl_rnn.export RUN_DIR OUT_DIR --onnx") == ["onnx"]
+    assert extras_named("python experiments/every_cell.py --backend ray --address auto") == ["ray"]
+    assert extras_named("python -m derl_rnn.tune --space s.json -- --policy gru") == ["tune"]
+    assert extras_named("python -m derl_rnn.run --policy gru --total-steps 100000") == []
+
+
 def check_command(argv: list[str], capsys, monkeypatch) -> None:
     name, args = argv[0], argv[1:]
-    backend = args[args.index("--backend") + 1] if "--backend" in args else "local"
-    if backend == "ray":
-        pytest.importorskip("ray", reason='--backend ray needs the ray extra: pip install -e ".[ray]"')
+    if name == "python":  # pip's own line names the extras it installs, and needs none of them
+        require_extras(shlex.join(args))
     if name == "pip":
         assert args[:2] == ["install", "-e"], f"{shlex.join(argv)}: only pip install -e is documented"
         for extra in re.findall(r"\[([^\]]*)\]", " ".join(args[2:])):
@@ -250,6 +308,7 @@ def check_command(argv: list[str], capsys, monkeypatch) -> None:
         script = ROOT / args[0]
         assert script.exists(), f"{shlex.join(argv)}: no {args[0]}"
         monkeypatch.setattr(sys, "argv", [str(script), *args[1:]])
+        monkeypatch.syspath_prepend(str(script.parent))  # as `python X.py` does: its folder's modules import
         accepts(lambda: runpy.run_path(str(script), run_name="__main__"), args, capsys)
     elif name == "bash":
         assert (ROOT / args[0]).exists(), f"{shlex.join(argv)}: no {args[0]}"
@@ -322,6 +381,7 @@ EXPECTED_OUTPUT = {  # what a snippet prints, where it promises output
 @pytest.mark.slow
 @pytest.mark.parametrize("block", PYTHON, ids=[b.where for b in PYTHON])
 def test_python_snippet_runs(block, request, tmp_path):
+    require_extras(block.code)
     code = tiny(block.code)
     if '"RUN_DIR"' in code:
         code = code.replace('"RUN_DIR"', repr(str(request.getfixturevalue("run_dir"))))

@@ -159,7 +159,8 @@ class PPO(Algorithm):
         def update(arrays, perms):
             total = {name: tf.zeros(()) for name in self.metrics}
             for i in tf.range(tf.shape(perms)[0]):
-                out = step(SequenceBatch(**tf.nest.map_structure(functools.partial(tf.gather, indices=perms[i]), arrays)))
+                gather = functools.partial(tf.gather, indices=perms[i])
+                out = step(SequenceBatch(**tf.nest.map_structure(gather, arrays)))
                 total = {name: total[name] + out[name] for name in self.metrics}
             return {name: v / tf.cast(tf.shape(perms)[0], tf.float32) for name, v in total.items()}
 

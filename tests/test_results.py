@@ -1,0 +1,163 @@
+"""The results page: experiments/RESULTS.md is what experiments/results.py renders from the committed
+CSVs, and the rows those CSVs hold are checked as they are written."""
+
+import csv
+import math
+
+import pytest
+
+from experiments import results
+
+
+def row(**fields) -> dict:
+    base = dict(env="popgym-RepeatPreviousEasy", model="GRU", seed=0, steps=500224, metric="mmer", value=1.0)
+    return base | dict(date="2026-12-25", commit="", machine="test VM") | fields
+
+
+def popgym(model: str, mmers: list[float], iqm: tuple[float, float, float]) -> list[dict]:
+    """Per-seed MMER rows of one model and its stored IQM [lo, hi]."""
+    rows = [row(model=model, seed=s, value=v) for s, v in enumerate(mmers)]
+    return rows + [
+        row(model=model, seed="", metric=f"iqm_mmer{end}", value=v) for end, v in zip(("", "_lo", "_hi"), iqm)
+    ]
+
+
+def written(tmp_path, rows: list[dict]) -> list[dict]:
+    path = str(tmp_path / "study.csv")
+    results.write_rows(path, rows)
+    return results.read_rows(path)
+
+
+def test_the_committed_page_is_what_the_committed_csvs_render():
+    data = results.load()
+    assert {"popgym", "popgym_paper", "minigrid_memory", "fig13_neuron_count", "fig14_ltc_sizes"} <= set(data)
+    # every POPGym group stores its IQM, so the page renders without rliable, the same everywhere
+    groups = results.groups(data["popgym"], steps=False)
+    assert all(None in g.get("iqm_mmer", {}) for g in groups.values() if "mmer" in g)
+    with open(results.PAGE) as f:
+        assert f.read() == results.render(data)
+    assert results.main(["--check"]) == 0
+
+
+def test_check_exits_1_with_one_line_when_the_page_differs(tmp_path, monkeypatch, capsys):
+    page = tmp_path / "RESULTS.md"
+    page.write_text("# Results\n\nedited by hand\n")
+    monkeypatch.setattr(results, "PAGE", str(page))
+    assert results.main(["--check"]) == 1
+    assert capsys.readouterr().out.count("\n") == 1
+
+
+def test_the_page_holds_every_section_in_order_and_the_paper_cited():
+    page = results.render(results.load())
+    titles = [line[3:] for line in page.splitlines() if line.startswith("## ")]
+    wanted = ["The documents' figures", "POPGym", "MiniGrid's Memory", "Speed beside the peers", "Faults", "Spaces"]
+    assert [t for t in titles if t in wanted] == wanted
+    assert "Morad et al. 2023, POPGym, ICLR" in page
+    # a row from each kind of source: a per-seed study, the paper, a benchmark
+    assert "| RepeatPreviousMedium | LMU | 2,000,896 | 0.79 | 0.22 0.10 0.20 | 3 of 3 | 0.17 [0.10, 0.22] |" in page
+    assert "| RepeatPreviousMedium | LSTM | - | -0.28 | - | 0 of 3 |" in page
+
+
+def test_write_rows_round_trips_sorted_and_replaces_the_same_measurement(tmp_path):
+    rows = [row(seed=1, value=0.5), row(seed=0, value=0.25), row(model="MLP", seed="", metric="steps_per_s", value=12)]
+    back = written(tmp_path, rows)
+    assert [(r["model"], r["seed"], r["value"]) for r in back] == [
+        ("GRU", "0", "0.25"),
+        ("GRU", "1", "0.5"),
+        ("MLP", "", "12"),
+    ]
+    assert list(back[0]) == list(results.COLUMNS)
+    again = written(tmp_path, [row(seed=1, value=0.75), row(seed=2, value=1.0)])  # seed 1 again, seed 2 new
+    assert [(r["seed"], r["value"]) for r in again if r["model"] == "GRU"] == [("0", "0.25"), ("1", "0.75"), ("2", "1")]
+    reordered = tmp_path / "other"
+    reordered.mkdir()
+    assert written(reordered, list(reversed(rows))) == back  # the order rows come in does not change the file
+    assert not list(tmp_path.glob("*.tmp"))
+
+
+@pytest.mark.parametrize(
+    ("bad", "named"),
+    [
+        (dict(value=math.nan), "nan"),
+        (dict(value="inf"), "'inf'"),
+        (dict(value="fast"), "'fast'"),
+        (dict(seed="first"), "'first'"),
+        (dict(date="25/12/2026"), "25/12/2026"),
+    ],
+)
+def test_write_rows_rejects_a_bad_value_naming_it(tmp_path, bad, named):
+    path = tmp_path / "study.csv"
+    with pytest.raises(ValueError, match=named.replace("[", r"\[")):
+        results.write_rows(str(path), [row(), row(**{"seed": 1} | bad)])
+    assert not path.exists()  # nothing written
+
+
+def test_write_rows_rejects_a_column_outside_the_schema(tmp_path):
+    with pytest.raises(ValueError, match="'budget'"):
+        results.write_rows(str(tmp_path / "study.csv"), [row(budget=3)])
+    wrong = row()
+    del wrong["machine"]
+    with pytest.raises(ValueError, match="machine"):
+        results.write_rows(str(tmp_path / "study.csv"), [wrong])
+    with open(tmp_path / "old.csv", "w", newline="") as f:
+        csv.writer(f).writerow(["env", "model", "value"])
+    with pytest.raises(ValueError, match="columns"):
+        results.write_rows(str(tmp_path / "old.csv"), [row()])
+
+
+def test_a_missing_seed_shows_as_2_of_3_and_the_paper_where_it_reports_one():
+    data = {
+        "popgym": popgym("MLP", [-0.3, -0.4, -0.35], (-0.35, -0.4, -0.3)) + popgym("GRU", [0.5, 0.6], (0.55, 0.5, 0.6)),
+        "popgym_paper": [row(model="GRU", seed="", steps="", metric="paper_mmer", value=1.0, machine="a paper")],
+    }
+    lines = {line.split(" | ")[1]: line for line in results.render(data).splitlines() if "RepeatPreviousEasy" in line}
+    assert "| 0.50 0.60 | 2 of 3 | 0.55 [0.50, 0.60] |" in lines["GRU"]
+    assert "| 1.00 |" in lines["GRU"]
+    assert "| not reported | -0.30 -0.40 -0.35 | 3 of 3 |" in lines["MLP"]
+    assert lines["MLP"].index("MLP") < len(lines["MLP"]) and list(lines) == ["MLP", "GRU"]  # the models' order
+
+
+def test_a_seed_that_never_reached_a_threshold_reads_never_and_a_missing_csv_skips_its_section():
+    rows = [row(env="CartPole", model="ltc", seed=s, metric="final_length", value=1000) for s in range(3)]
+    rows += [row(env="CartPole", model="ltc", seed=s, metric="steps_to_950", value=50000) for s in (0, 2)]
+    rows += [row(env="CartPole", model="mlp", seed=s, metric="best_length", value=900) for s in range(3)]
+    page = results.render({"every_cell": [results.check_row(r) for r in rows]})
+    assert "| CartPole | ltc | 500,224 | 3 of 3 | - | 1,000 1,000 1,000 | 50,000 never 50,000 |" in page
+    assert "| CartPole | mlp | 500,224 | 3 of 3 | 900 900 900 | - | never never never |" in page  # best < 950
+    assert "JAX scan" not in page and "## POPGym" not in page
+
+
+def test_the_jax_section_is_a_table_of_kind_by_sequence_length():
+    jax = [
+        row(model=k, steps=L, metric="ratio", value=v)
+        for k, L, v in (("gru", 64, 1.5), ("gru", 128, 2), ("lstm", 64, 3))
+    ]
+    jax += [row(model="jax-gru", steps=64, metric="jax_update_s", value=0.1)]
+    page = results.render({"update_vs_jax": [results.check_row(r) for r in jax]})
+    section = page.split("## The recurrent update against a JAX scan")[1]
+    assert "| kind \\ L | 64 | 128 |" in section
+    assert "| gru | 1.50 | 2.00 |" in section and "| lstm | 3.00 | - |" in section
+    assert "jax-gru" not in section
+
+
+def test_a_study_stamps_its_rows_with_the_day_the_commit_and_the_machine(tmp_path, monkeypatch):
+    monkeypatch.setenv("RESULTS_MACHINE", "a test box")
+    (stamped,) = results.stamp([dict(model="GRU", seed=results.run_seed("/runs/x/gru64-s3"), metric="mmer", value=1)])
+    assert stamped["seed"] == 3 and stamped["machine"] == "a test box" and stamped["env"] == ""
+    assert (back := written(tmp_path, [stamped])) and back[0]["date"] == stamped["date"]
+
+
+def test_without_stored_iqms_rliable_computes_them_and_without_rliable_the_page_is_not_rendered(
+    tmp_path, monkeypatch, capsys
+):
+    from derl_rnn.analysis import stats
+
+    data = {"popgym": [row(seed=s, value=v) for s, v in enumerate([0.2, 0.5, 0.9])]}
+    if stats.available():
+        assert f"| {stats.format_ci(*stats.iqm_ci([0.2, 0.5, 0.9]), digits=2)} |" in results.render(data)
+    monkeypatch.setattr(stats, "available", lambda: False)
+    monkeypatch.setattr(results, "load", lambda: data)
+    monkeypatch.setattr(results, "PAGE", str(tmp_path / "RESULTS.md"))
+    assert results.main([]) == 2
+    assert "rliable" in capsys.readouterr().out
+    assert not (tmp_path / "RESULTS.md").exists()
