@@ -231,7 +231,10 @@ class TrainConfig:
         choices=VEC_ENVS,
     )
     threads: int = option(
-        1, "TensorFlow's intra- and inter-op threads, set when the run starts (0 = one per core)", low=0
+        1,
+        "TensorFlow's intra- and inter-op threads, set when the run starts (0 = one per core); 1 unless a preset "
+        "says (minigrid-memory: 2): a small net's update is slower on two, a GRU 256's faster (update_vs_jax.py)",
+        low=0,
     )
     cores: str = option("", "the cores the run and what it starts run on, e.g. 0 or 2,3 ('' = where the OS puts them)")
     total_steps: int = option(150_000, "env steps to train for", low=1)

@@ -44,5 +44,6 @@ PRESETS: dict[str, dict[str, Any]] = {
         vf_coef=0.5,
         norm_reward=False,
         total_steps=2_000_896,
+        threads=2,  # its GRU 256 and layers of 512 update faster on two threads (update_vs_jax.py --minigrid)
     ),
 }

@@ -7,7 +7,7 @@ COMMIT``) given with ``--before``; its package is put first on the run's PYTHONP
 
 - ``main``: the README's main command, ``python -m derl_rnn.run --alg ppo --policy ltc``;
 - ``lmu-medium``: the POPGym study's LMU on RepeatPreviousMedium (``--preset popgym``, L = 64);
-- ``minigrid``: ``--preset minigrid-memory`` (MemoryS9, a GRU 256) at each of ``--threads``.
+- ``minigrid``: ``--preset minigrid-memory`` (MemoryS9, a GRU 256), at each commit's preset threads.
 
 The POPGym and MiniGrid runs are ``--steps`` env steps long; besides the wall time, each run's
 training steps/s is the median of its progress log's after the first update (the compile).
@@ -73,7 +73,6 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--runs", nargs="+", choices=list(RUNS), default=list(RUNS))
     p.add_argument("--rounds", type=int, default=2, help="rounds, each one run of every commit")
     p.add_argument("--steps", type=int, default=102_400, help="env steps of the POPGym and MiniGrid runs")
-    p.add_argument("--threads", nargs="+", type=int, default=[1, 2], help="--threads of the MiniGrid runs")
     p.add_argument("--csv", default=os.path.join(REPO, "experiments", "results", "user_wall_time.csv"))
     args = p.parse_args(argv)
     if not os.path.isfile(os.path.join(args.before, "derl_rnn", "run.py")):
