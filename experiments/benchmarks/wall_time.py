@@ -92,22 +92,17 @@ def main(argv: list[str] | None = None) -> int:
     for run in args.runs:
         env, model, flags, budget = RUNS[run]
         steps = args.steps if budget else 150_000
-        variants = [[f"--threads={n}"] for n in args.threads] if run == "minigrid" else [[]]
-        for extra in variants:
-            cmd = flags + extra + (["--total-steps", str(steps)] if budget else [])
-            label = " ".join([model, *extra])
-            results: dict[str, list[tuple[float, float]]] = {name: [] for name in trees}
-            for _ in range(args.rounds):
-                for name, tree in trees.items():
-                    results[name].append(one_run(tree, cmd))
-                    wall, rate = results[name][-1]
-                    print(
-                        f"{run} {' '.join(extra)}, {name} ({revs[name]}): {wall:.1f} s, {rate:,.0f} steps/s", flush=True
-                    )
-            for name in trees:
-                row(env, label, steps, "wall_s", statistics.median(w for w, _ in results[name]), name)
-                row(env, label, steps, "steps_per_s", statistics.median(r for _, r in results[name]), name)
-    write_rows(args.csv, rows)
+        cmd = flags + (["--total-steps", str(steps)] if budget else [])
+        results: dict[str, list[tuple[float, float]]] = {name: [] for name in trees}
+        for _ in range(args.rounds):
+            for name, tree in trees.items():
+                results[name].append(one_run(tree, cmd))
+                wall, rate = results[name][-1]
+                print(f"{run}, {name} ({revs[name]}): {wall:.1f} s, {rate:,.0f} steps/s", flush=True)
+        for name in trees:
+            row(env, model, steps, "wall_s", statistics.median(w for w, _ in results[name]), name)
+            row(env, model, steps, "steps_per_s", statistics.median(r for _, r in results[name]), name)
+        write_rows(args.csv, rows)  # after each run, so a stop keeps what was measured
     print(f"{len(rows)} rows -> {args.csv}")
     return 0
 
