@@ -390,7 +390,8 @@ def jax(data: dict[str, list[Row]]) -> list[str]:
     head += [f"/ JAX, L = {L}" for L in lengths]
     body = []
     for k in kinds:
-        growth = value[k, hi, "update_s"] / value[k, lo, "update_s"] if (k, lo, "update_s") in value else None
+        ends = [value.get((k, L, "update_s")) for L in (lo, hi)]
+        growth = ends[1] / ends[0] if None not in ends else None
         body.append(
             [k, *(get(k, L, "update_s") for L in lengths), "-" if growth is None else fmt("ratio", growth)]
             + [get(k, hi, "first_update_s"), *(get(k, L, "ratio") for L in lengths)]

@@ -128,16 +128,15 @@ def test_a_seed_that_never_reached_a_threshold_reads_never_and_a_missing_csv_ski
 
 
 def test_the_jax_section_is_a_table_of_kind_by_sequence_length():
-    jax = [
-        row(model=k, steps=L, metric="ratio", value=v)
-        for k, L, v in (("gru", 64, 1.5), ("gru", 128, 2), ("lstm", 64, 3))
-    ]
-    jax += [row(model="jax-gru", steps=64, metric="jax_update_s", value=0.1)]
+    values = (("gru", 16, "update_s", 0.2), ("gru", 128, "update_s", 0.3), ("gru", 128, "ratio", 1.5))
+    jax = [row(model=k, steps=L, metric=m, value=v) for k, L, m, v in values + (("lstm", 16, "update_s", 0.4),)]
+    jax += [row(env="MiniGrid-MemoryS9", model="gru threads=2", steps=4096, metric="update_s", value=1.0)]
     page = results.render({"update_vs_jax": [results.check_row(r) for r in jax]})
     section = page.split("## The recurrent update against a JAX scan")[1]
-    assert "| kind \\ L | 64 | 128 |" in section
-    assert "| gru | 1.50 | 2.00 |" in section and "| lstm | 3.00 | - |" in section
-    assert "jax-gru" not in section
+    assert "| kind | update s, L = 16 | update s, L = 128 | L = 128 / L = 16 | first update s, L = 128 |" in section
+    assert "| gru | 0.2 | 0.3 | 1.50 | - | - | 1.50 |" in section  # the growth 0.3 / 0.2, and the ratio to JAX
+    assert "| lstm | 0.4 | - | - | - | - | - |" in section
+    assert "gru threads=2" in section  # the MiniGrid split, in a table of its own
 
 
 def test_a_study_stamps_its_rows_with_the_day_the_commit_and_the_machine(tmp_path, monkeypatch):
