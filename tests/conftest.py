@@ -17,7 +17,9 @@ WORKERS = 4
 
 
 def pytest_configure(config):
-    config.addinivalue_line("markers", "slow: trains for seconds; the quick loop leaves it out (-m 'not slow')")
+    config.addinivalue_line(
+        "markers", "slow: takes seconds (it trains, or starts processes); the quick loop leaves it out (-m 'not slow')"
+    )
     if getattr(config, "workerinput", {}).get("loadgroup"):  # a worker parses the command line, not our -n
         config.option.loadgroup = True
     if hasattr(config, "workerinput") or not getattr(config.option, "numprocesses", 0):  # where tests run

@@ -255,12 +255,14 @@ FIRST_OPS = (
 )
 
 
+@pytest.mark.slow
 def test_tensorflow_speaks_when_asked_to():
     env = {**{k: v for k, v in os.environ.items() if k not in QUIET_VARS}, "TF_CPP_MIN_LOG_LEVEL": "0"}
     loud = subprocess.run([sys.executable, "-c", FIRST_OPS], capture_output=True, text=True, env=env)
     assert loud.returncode == 0 and loud.stderr.strip()  # TensorFlow's own start-up lines
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("level", ["1", "2", "3"])
 def test_a_log_level_the_user_set_keeps_the_start_up_quiet(level):
     env = {**{k: v for k, v in os.environ.items() if k not in QUIET_VARS}, "TF_CPP_MIN_LOG_LEVEL": level}

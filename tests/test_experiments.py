@@ -163,6 +163,7 @@ time.sleep(float(sys.argv[3]))
 """
 
 
+@pytest.mark.slow
 def test_time_to_solve_stops_a_run_at_its_first_solved_row(tmp_path):
     from experiments.benchmarks.time_to_solve import watch
 

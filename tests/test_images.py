@@ -27,6 +27,7 @@ def pixels(shape: tuple[int, ...], seed: int = 0) -> np.ndarray:
     return np.random.default_rng(seed).integers(0, 256, (2, *shape), dtype=np.uint8)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("layout, sides", [("last", SIDES), ("first", EDGES[2:]), ("gray", EDGES)])
 def test_every_side_from_1_to_100_builds_and_encodes(layout, sides):
     for side in sides:

@@ -1,6 +1,7 @@
 """PPO and REINFORCE losses on a tiny padded batch, and REINFORCE's targets, against numpy by hand."""
 
 import numpy as np
+import pytest
 import tensorflow as tf
 
 from derl_rnn.algs.ppo import ppo_loss
@@ -75,6 +76,7 @@ def test_reinforce_loss_matches_hand_computation():
     np.testing.assert_allclose(float(loss), pg + 0.25 * vl - 0.01 * ent[REAL].mean(), rtol=1e-6)
 
 
+@pytest.mark.slow
 def test_reinforce_with_a_critic_weighs_by_return_minus_value_and_learns_the_value():
     import tests.toy_envs  # noqa: F401  (registers the toy envs)
     from tests.helpers import trainer

@@ -18,6 +18,7 @@ def same(a: list[np.ndarray], b: list[np.ndarray]) -> bool:
     return all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
 
 
+@pytest.mark.slow
 def test_the_actor_collects_with_the_weights_from_before_the_update():
     t = trainer(*FLAGS, "--total-steps", "256")
     t.runner.reset(seed=0)
@@ -34,6 +35,7 @@ def test_the_actor_collects_with_the_weights_from_before_the_update():
     assert same(weights(t.overlap.actor), after_first) and t.env_steps == 128
 
 
+@pytest.mark.slow
 def test_the_last_update_collects_nothing_more():
     t = trainer(*FLAGS, "--total-steps", "128")
     t.runner.reset(seed=0)

@@ -157,6 +157,7 @@ def test_reinforce_gru_learns_cartpole_on_a_small_budget(tmp_path):
     assert curve[0] < 40 and max(curve) > 100 and curve[-1] > 80, curve
 
 
+@pytest.mark.slow
 def test_non_finite_update_stops_with_a_clear_error():
     from tests.helpers import trainer
 
