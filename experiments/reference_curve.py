@@ -17,6 +17,7 @@ Regenerate the reference (never done by the tests; say why in the commit):
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import os
 import signal
@@ -50,9 +51,8 @@ def first_updates(run_dir: str, updates: int = UPDATES) -> list[dict[str, str]]:
     trainer.iterate = iterate_then_stop
     handler = signal.signal(signal.SIGINT, signal.default_int_handler)  # a suite may run with SIGINT ignored
     try:
-        trainer.train()
-    except KeyboardInterrupt:
-        pass
+        with contextlib.suppress(KeyboardInterrupt):  # the stop asked for above, should it reach here
+            trainer.train()
     finally:
         signal.signal(signal.SIGINT, handler)
     rows = read_rows(os.path.join(run_dir, PROGRESS))

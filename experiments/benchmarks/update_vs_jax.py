@@ -21,9 +21,7 @@ renders into the results page.
 from __future__ import annotations
 
 import argparse
-import datetime
 import os
-import platform
 import re
 import statistics
 import subprocess
@@ -95,15 +93,6 @@ def minigrid_split(threads: int, iterations: int) -> dict[str, float]:
     return json.loads(out.strip().splitlines()[-1])
 
 
-def commit() -> str:
-    out = subprocess.run(["git", "-C", REPO, "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
-    return out.stdout.strip()
-
-
-def machine() -> str:
-    return f"{os.cpu_count()}-core {platform.machine()}"
-
-
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--kinds", nargs="*", choices=KINDS, default=list(KINDS), help="policy kinds to time")
@@ -122,14 +111,12 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--peer {args.peer}: no such file")
 
     sys.path.insert(0, os.path.dirname(HERE))
-    from results import write_rows
+    from results import stamp, write_rows
 
-    day, rev, where = datetime.date.today().isoformat(), commit(), machine()
     rows = []
 
     def row(env: str, model: str, steps: int, metric: str, value: float) -> None:
-        rows.append(dict(env=env, model=model, seed=0, steps=steps, metric=metric, value=value))
-        rows[-1].update(date=day, commit=rev, machine=where)
+        rows.extend(stamp([dict(env=env, model=model, seed=0, steps=steps, metric=metric, value=value)]))
 
     for kind in args.kinds:
         for length, (first, median) in time_updates(kind, args.lengths, args.updates).items():

@@ -21,9 +21,7 @@ from __future__ import annotations
 
 import argparse
 import csv
-import datetime
 import os
-import platform
 import statistics
 import subprocess
 import sys
@@ -78,16 +76,15 @@ def main(argv: list[str] | None = None) -> int:
     if not os.path.isfile(os.path.join(args.before, "derl_rnn", "run.py")):
         p.error(f"--before {args.before}: not a derl_rnn checkout (no derl_rnn/run.py)")
     sys.path.insert(0, os.path.dirname(HERE))
-    from results import write_rows
+    from results import stamp, write_rows
 
     trees = {"before": args.before, "after": REPO}
     revs = {name: commit(tree) for name, tree in trees.items()}
-    day, machine = datetime.date.today().isoformat(), f"{os.cpu_count()}-core {platform.machine()}"
     rows = []
 
     def row(env: str, model: str, steps: int, metric: str, value: float, name: str) -> None:
-        rows.append(dict(env=env, model=f"{model}, {name}", seed=0, steps=steps, metric=metric, value=value))
-        rows[-1].update(date=day, commit=revs[name], machine=machine)
+        measured = dict(env=env, model=f"{model}, {name}", seed=0, steps=steps, metric=metric, value=value)
+        rows.extend(stamp([measured | {"commit": revs[name]}]))  # the commit of the tree that ran
 
     for run in args.runs:
         env, model, flags, budget = RUNS[run]
