@@ -21,15 +21,15 @@ def train(cfg: TrainConfig, resume: str = "") -> str:
     TensorFlow loads on the first call, not on ``import derl_rnn``, and as quietly as on the command
     line (``TF_CPP_MIN_LOG_LEVEL=0`` shows its start-up lines). A later call whose settings differ at
     most in the seed, the budget and the folder reuses what an earlier one compiled, and computes
-    the same numbers (``derl_rnn.warm``)."""
-    from derl_rnn.quiet import import_tensorflow
+    the same numbers (``derl_rnn.trainers.warm``; an ``overlap`` run compiles afresh)."""
+    from derl_rnn.system.quiet import import_tensorflow
 
     import_tensorflow()
-    from derl_rnn import run_folder
-    from derl_rnn.trainer import Trainer
+    from derl_rnn.run_files import run_folder
+    from derl_rnn.trainers import trainer_class
 
     if resume:
         cfg = dataclasses.replace(run_folder.read_config(resume), total_steps=cfg.total_steps)
     run_dir = resume or run_folder.new_run_dir(cfg)
-    Trainer(cfg, run_dir, resume=bool(resume), reuse_compiled=True).train()
+    trainer_class(cfg, warm=True)(cfg, run_dir, resume=bool(resume)).train()
     return run_dir

@@ -12,7 +12,10 @@ import json
 from collections.abc import Callable
 from typing import Any
 
-from derl_rnn.config import ALGS, CONFIGS, POLICY_KINDS, PRESETS, OdeOptions, TrainConfig, flag_name, with_preset
+from derl_rnn.cells.registry import policy_kinds
+from derl_rnn.config import ALGS, CONFIGS, PRESETS, OdeOptions, TrainConfig, with_preset
+from derl_rnn.envs.spec import EnvSpec
+from derl_rnn.system.fields import choices_of, flag_name
 
 
 def str2bool(text: str) -> bool:
@@ -91,9 +94,9 @@ _TYPES = {bool: str2bool, dict: json_object, list: json_list}
 
 
 def _help(field: dataclasses.Field) -> str:
-    meta, text = field.metadata, field.metadata["help"]
-    if meta.get("choices"):
-        text += f" {{{', '.join(c for c in meta['choices'] if c)}}}"
+    text, choices = field.metadata["help"], choices_of(field)
+    if choices:
+        text += f" {{{', '.join(c for c in choices if c)}}}"
     return text
 
 
@@ -130,7 +133,7 @@ def parse_config(argv: list[str], prog: str = "python -m derl_rnn.run") -> tuple
         pre.error(f"--alg {alg!r} is unknown; choose from {', '.join(ALGS)}")
     if preset and preset["alg"] != alg:
         pre.error(f"--preset {known.preset!r} is for --alg {preset['alg']}, not {alg}")
-    policy = {"policy": known.policy} if known.policy in POLICY_KINDS else {}  # a bad one fails when parsed
+    policy = {"policy": known.policy} if known.policy in policy_kinds() else {}  # a bad one fails when parsed
     defaults = with_preset(known.preset, **policy) if preset else CONFIGS[alg](**policy)
     full, bare = build_parser(defaults, prog), build_parser(defaults, prog, suppress=True)
     args = full.parse_args(argv)
@@ -141,6 +144,7 @@ def parse_config(argv: list[str], prog: str = "python -m derl_rnn.run") -> tuple
     try:
         ode = OdeOptions(**{k: v for k, v in values.items() if k in ode_names})
         cfg = cls(**{k: v for k, v in values.items() if k not in ode_names}, ode=ode)
+        EnvSpec.of(cfg)  # the wrappers imported: a bad one fails here, before anything is written
     except ValueError as e:
         full.error(str(e))
     for field, is_ode in config_fields(cls):
@@ -154,7 +158,7 @@ def parse_config(argv: list[str], prog: str = "python -m derl_rnn.run") -> tuple
 def _parse_resume(argv: list[str], prog: str, run_dir: str) -> tuple[TrainConfig, set[str], str]:
     """``--resume RUN_DIR``: the saved config, with new values of its ``RESUME_MAY_CHANGE`` settings
     if given; any other setting given must equal the saved one (a run cannot change what it is halfway)."""
-    from derl_rnn.run_folder import CONFIG, is_run, is_started, read_config, saved_step
+    from derl_rnn.run_files.run_folder import CONFIG, is_run, is_started, read_config, saved_step
 
     error = Parser(prog=prog).error
     if not is_started(run_dir):

@@ -2,7 +2,7 @@
 
 A run is described by one dataclass: ``PPOConfig`` or ``ReinforceConfig``, both a
 ``TrainConfig`` (env, policy, run folder) with the ODE cells' ``OdeOptions`` inside.
-Each field carries its help text and its bounds in its metadata; the command line
+Each field carries its help text and its bounds in its metadata (``system.fields``); the command line
 (``derl_rnn.cli``), ``--help``, ``config.json``, the launcher and the experiments all
 derive from these classes, and construction validates every value (``ValueError``
 naming the flag, the value and what is allowed).
@@ -15,26 +15,17 @@ naming the flag, the value and what is allowed).
 from __future__ import annotations
 
 import dataclasses
-import json
-import math
-import numbers
 from typing import Any, ClassVar
 
-from derl_rnn.cpu import parse_cores
-from derl_rnn.envs.user_wrappers import check_wrappers
+from derl_rnn.cells.registry import DEFAULT_UNFOLDS, GRADS, SOLVERS, dt_kinds, ode_kinds, policy_kinds, wired_kinds
+from derl_rnn.cells.wiring import WIRINGS
 from derl_rnn.presets import PRESETS
+from derl_rnn.system.cpu import parse_cores
+from derl_rnn.system.fields import check_fields, listing, option
 
-# Names of the choices, here so that the command line can check them before TensorFlow loads;
-# derl_rnn.cells and derl_rnn.envs.make implement exactly these.
-ODE_CELLS = ("ltc", "ltc_report", "ltc_tanh", "ltc_synaptic", "ctrnn", "node", "rnnode")
-CELL_KINDS = ("gru", "lstm", "cfc", "lmu", *ODE_CELLS)
-DT_KINDS = ("cfc", "lmu")  # continuous-time without a solver: closed-form cfc, exactly held lmu; dt only
-POLICY_KINDS = ("mlp", *CELL_KINDS)
-SOLVERS = ("auto", "euler", "rk4", "semi_implicit", "dopri")
-GRADS = ("bptt", "adjoint")
+# the cell kinds and their options are the registry's; the rest of the choices are named here,
+# so that the command line can check them before TensorFlow loads
 REWARDS = ("env", "cartpole-report")
-WIRINGS = ("full", "random", "ncp", "autoncp")  # ncps's (derl_rnn/cells/wiring.py)
-WIRED_KINDS = ("ltc", "ltc_synaptic", "cfc")  # the cells a wiring applies to
 # the backends that step the runner's envs (derl_rnn.envs.vec_env), and auto's choice among them
 VEC_ENVS = ("auto", "serial", "async", "envpool", "mujoco")
 # the envs the mujoco backend restates, and from how many envs it steps them faster than serial
@@ -43,83 +34,10 @@ MUJOCO_BATCH_FROM = 16
 # config.json's format (a file without the field is format 1); format 3 is read too, its four backend
 # flags as the one --vec-env that replaced them, since every other field kept its meaning
 CONFIG_FORMAT = 4
-DEFAULT_UNFOLDS = 6
 
 
-def listing(names: tuple[str, ...]) -> str:
-    """'a, b and c'."""
-    return " and ".join(filter(None, (", ".join(names[:-1]), names[-1])))
-
-
-def option(
-    default: Any,
-    help: str,
-    *,
-    low: float | None = None,
-    low_open: bool = False,
-    high: float | None = None,
-    choices: tuple[str, ...] | None = None,
-    flag: str | None = None,
-    kind: type | None = None,
-) -> Any:
-    """A dataclass field with its help text and bounds: ``low`` (inclusive, or exclusive with
-    ``low_open``), ``high`` (inclusive), ``choices``; ``flag`` when the flag is not the field's name;
-    ``kind`` when the default (None: the policy's default) does not show the type."""
-    meta = {
-        "help": help,
-        "low": low,
-        "low_open": low_open,
-        "high": high,
-        "choices": choices,
-        "flag": flag,
-        "kind": kind or type(default),
-    }
-    if isinstance(default, (dict, list)):  # a mutable default: each config gets its own copy
-        return dataclasses.field(default_factory=lambda: type(default)(default), metadata=meta)
-    return dataclasses.field(default=default, metadata=meta)
-
-
-def flag_name(field: dataclasses.Field) -> str:
-    return "--" + (field.metadata.get("flag") or field.name.replace("_", "-"))
-
-
-def _check(obj: Any) -> None:
-    """Types and bounds of every field of a config dataclass, from its metadata."""
-    for f in dataclasses.fields(obj):
-        value, meta, name = getattr(obj, f.name), f.metadata, flag_name(f)
-        if value is None and f.default is None:  # left to the cell (OdeOptions.unfolds)
-            continue
-        kind = meta.get("kind", type(f.default))
-        if kind in (dict, list):
-            if kind is list and not isinstance(value, list):
-                raise ValueError(f"{name} must be a JSON list, got {value!r}")
-            if kind is dict and (not isinstance(value, dict) or not all(isinstance(k, str) for k in value)):
-                raise ValueError(f"{name} must be a JSON object with string keys, got {value!r}")
-            try:
-                json.dumps(value)
-            except (TypeError, ValueError):
-                raise ValueError(f"{name} must hold JSON values only, got {value!r}") from None
-            continue
-        if kind is bool:
-            if not isinstance(value, bool):
-                raise ValueError(f"{name} must be true or false, got {value!r}")
-            continue
-        if kind in (int, float):
-            integral = kind is int
-            if isinstance(value, bool) or not isinstance(value, numbers.Integral if integral else numbers.Real):
-                raise ValueError(f"{name} must be {'a whole number' if integral else 'a number'}, got {value!r}")
-            value = kind(value)
-            object.__setattr__(obj, f.name, value)  # numpy scalars -> plain, JSON-able numbers
-            if not math.isfinite(value):
-                raise ValueError(f"{name} must be finite, got {value}")
-            low, high = meta.get("low"), meta.get("high")
-            if low is not None and (value <= low if meta.get("low_open") else value < low):
-                raise ValueError(f"{name} must be {'>' if meta.get('low_open') else '>='} {low:g}, got {value:g}")
-            if high is not None and value > high:
-                raise ValueError(f"{name} must be <= {high:g}, got {value:g}")
-        choices = meta.get("choices")
-        if choices and value not in choices:
-            raise ValueError(f"{name} {value!r} is unknown; choose from {', '.join(choices)}")
+def critic_kinds() -> tuple[str, ...]:
+    return ("same", "shared", "none", *policy_kinds())
 
 
 def env_field(default: str) -> Any:
@@ -133,7 +51,7 @@ def env_field(default: str) -> Any:
 
 def policy_field(default: str) -> Any:
     return option(
-        default, "actor network: mlp, gru, lstm, cfc, lmu (Legendre memory unit) or an ODE cell", choices=POLICY_KINDS
+        default, "actor network: mlp, gru, lstm, cfc, lmu (Legendre memory unit) or an ODE cell", choices=policy_kinds
     )
 
 
@@ -143,7 +61,7 @@ def critic_field() -> Any:
         "critic network: same (the actor's kind, own weights), shared (a value head on the actor's own core, "
         "whose memory the value loss then trains too), none, or a policy kind "
         "(the default follows --policy and --alg: gru for a PPO ltc)",
-        choices=("same", "shared", "none", *POLICY_KINDS),
+        choices=critic_kinds,
         kind=str,
     )
 
@@ -180,7 +98,7 @@ class OdeOptions:
     )
 
     def __post_init__(self) -> None:
-        _check(self)
+        check_fields(self)
         if self.solver == "semi_implicit" and self.grad == "adjoint":
             raise ValueError(
                 "--grad adjoint needs --solver euler, rk4 or dopri; 'semi_implicit' is not the "
@@ -192,8 +110,8 @@ class OdeOptions:
 class TrainConfig:
     """What every algorithm shares: the env, the policy, the run folder, logging and checkpoints.
 
-    ``units``, ``lr`` and ``critic`` left at None take the policy's default from ``POLICY_DEFAULTS``
-    (policy kind -> values, "*" for every other kind)."""
+    ``units``, ``lr`` and ``critic`` left at None take the policy's default from ``POLICY_DEFAULTS``:
+    the policy kind's values over the ODE cells' ("ode") where it is one, over every kind's ("*")."""
 
     alg: ClassVar[str]
     needs_critic: ClassVar[bool] = True
@@ -297,11 +215,12 @@ class TrainConfig:
     ode: OdeOptions = dataclasses.field(default_factory=OdeOptions, metadata={"help": "ODE cell options"})
 
     def __post_init__(self) -> None:
-        defaults = {**self.POLICY_DEFAULTS["*"], **self.POLICY_DEFAULTS.get(self.policy, {})}
+        groups = ("*", "ode", self.policy) if self.policy in ode_kinds() else ("*", self.policy)
+        defaults = {k: v for group in groups for k, v in self.POLICY_DEFAULTS.get(group, {}).items()}
         for name, value in defaults.items():
             if getattr(self, name) is None:
                 object.__setattr__(self, name, value)
-        _check(self)
+        check_fields(self)
         if self.run_name in (".", "..") or any(c in self.run_name for c in "/\\"):
             raise ValueError(f"--run-name must be a plain folder name (no / \\ . ..), got {self.run_name!r}")
         if self.total_steps % self.num_envs:
@@ -327,7 +246,6 @@ class TrainConfig:
             raise ValueError(
                 f"--vec-env {self.vec_env} steps the env without gymnasium's wrappers; leave out --env-wrappers"
             )
-        check_wrappers(self.env_wrappers)
         if not all(isinstance(n, int) and not isinstance(n, bool) and n > 0 for n in self.head_units):
             raise ValueError(f"--head-units must be a JSON list of positive whole numbers, got {self.head_units!r}")
         if self.critic == "none" and self.needs_critic:
@@ -355,16 +273,16 @@ class TrainConfig:
         kinds = set(self.actor_critic)
         nets = f"--policy {self.policy}" + ("" if self.critic == "same" else f" and --critic {self.critic}")
         unused = {}
-        if not kinds & set(ODE_CELLS):
+        if not kinds & set(ode_kinds()):
             for f in dataclasses.fields(OdeOptions):
-                if f.name != "dt" or not kinds & set(DT_KINDS):
-                    unused[f.name] = f"it applies to the ODE cells ({', '.join(ODE_CELLS)}), not to {nets}"
+                if f.name != "dt" or not kinds & set(dt_kinds()):
+                    unused[f.name] = f"it applies to the ODE cells ({', '.join(ode_kinds())}), not to {nets}"
         elif self.ode.solver != "dopri":
             unused.update(dict.fromkeys(("rtol", "atol"), f"it applies to --solver dopri, not {self.ode.solver}"))
         if self.reward != "cartpole-report":
             unused["control_penalty"] = f"it applies to --reward cartpole-report, not {self.reward}"
-        if not kinds & set(WIRED_KINDS):
-            unused["wiring"] = unused["wiring_args"] = f"it applies to {listing(WIRED_KINDS)}, not to {nets}"
+        if not kinds & set(wired_kinds()):
+            unused["wiring"] = unused["wiring_args"] = f"it applies to {listing(wired_kinds())}, not to {nets}"
         elif not self.wiring:
             unused["wiring_args"] = "it applies to a --wiring"
         return unused
@@ -385,11 +303,11 @@ class PPOConfig(TrainConfig):
 
     alg: ClassVar[str] = "ppo"
     # the report's 16 neurons; the ODE cells learn faster at 1e-3 than at 3e-4; the LTC holds what it
-    # learns with a GRU critic (experiments/README.md, "An LTC that remembers and holds"), and at its
+    # learns with a GRU critic (experiments/DECISIONS.md, "Which LTC --policy ltc should be"), and at its
     # fused step it holds at 5e-4, not at 1e-3 ("The LTC's solver for speed")
     POLICY_DEFAULTS: ClassVar[dict[str, dict[str, Any]]] = {
         "*": {"units": 64, "lr": 3e-4, "critic": "same"},
-        **{kind: {"units": 16, "lr": 1e-3} for kind in ODE_CELLS},
+        "ode": {"units": 16, "lr": 1e-3},
         "ltc": {"units": 16, "lr": 5e-4, "critic": "gru"},
     }
 

@@ -40,8 +40,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.render:
         os.environ.setdefault("MUJOCO_GL", "egl")  # headless; read when mujoco is first imported
     prog = "python -m derl_rnn.evaluate"
-    from derl_rnn.quiet import import_tensorflow
-    from derl_rnn.run_folder import require_run  # no TensorFlow yet: a bad folder fails fast
+    from derl_rnn.run_files.run_folder import require_run  # no TensorFlow yet: a bad folder fails fast
+    from derl_rnn.system.quiet import import_tensorflow
 
     try:
         require_run(args.run_dir)

@@ -42,13 +42,13 @@ from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 
-from derl_rnn.config import ODE_CELLS, SOLVERS
-from derl_rnn.spaces import map_obs
+from derl_rnn.cells.registry import SOLVERS, ode_kinds
+from derl_rnn.data.spaces import map_obs
 
 if TYPE_CHECKING:  # TensorFlow loads only once the input is checked
     import tensorflow as tf
 
-    from derl_rnn.frozen_policy import FrozenPolicy
+    from derl_rnn.analysis.frozen_policy import FrozenPolicy
 
 PROG = "python -m derl_rnn.export"
 ONNX_FILE = "model.onnx"
@@ -121,13 +121,13 @@ def signatures(module: tf.Module) -> dict[str, tf.types.experimental.Polymorphic
 def export(run_dir: str, out_dir: str, onnx: bool = False) -> None:
     """Write the SavedModel (and ``model.onnx``) into ``out_dir``, which must not exist or be empty.
     Raises ValueError (one line) for bad input, before anything is written."""
-    from derl_rnn.run_folder import read_config, read_spaces, require_run
+    from derl_rnn.run_files.run_folder import read_config, read_spaces, require_run
 
     require_run(run_dir)
     if os.path.exists(out_dir) and not (os.path.isdir(out_dir) and not os.listdir(out_dir)):
         raise ValueError(f"OUT_DIR {out_dir!r} exists and is not an empty folder; give a new or empty one")
     cfg = read_config(run_dir)
-    if cfg.policy in ODE_CELLS and cfg.ode.solver not in EXPORTABLE_SOLVERS:
+    if cfg.policy in ode_kinds() and cfg.ode.solver not in EXPORTABLE_SOLVERS:
         raise ValueError(
             f"--solver {cfg.ode.solver!r} of {run_dir!r} cannot be exported (its adaptive loop has no fixed graph); "
             f"a run trained with {', '.join(EXPORTABLE_SOLVERS)} can"
@@ -139,8 +139,8 @@ def export(run_dir: str, out_dir: str, onnx: bool = False) -> None:
             raise ValueError('--onnx needs tf2onnx: pip install -e ".[onnx]"') from None
     import tensorflow as tf
 
+    from derl_rnn.analysis.frozen_policy import FrozenPolicy, load_policy
     from derl_rnn.envs.spec import EnvSpec
-    from derl_rnn.frozen_policy import FrozenPolicy, load_policy
 
     policy, obs_norm, _ = load_policy(run_dir)
     obs_spec = env_obs_spec(policy.parts, read_spaces(run_dir)[0])
@@ -184,7 +184,7 @@ def alive(pid: int) -> bool:
 
 def main(argv: list[str] | None = None) -> int:
     from derl_rnn.cli import Parser  # its errors are one line, exit status 2
-    from derl_rnn.quiet import import_tensorflow
+    from derl_rnn.system.quiet import import_tensorflow
 
     p = Parser(prog=PROG, doc=__doc__)
     p.add_argument("run_dir", metavar="RUN_DIR", help="a run folder (config.json + checkpoint.npz)")

@@ -20,12 +20,13 @@ import numpy as np
 import tensorflow as tf
 import tensorflow_probability as tfp
 
-from derl_rnn.cells import make_cell
+from derl_rnn.cells.make import make_cell
+from derl_rnn.cells.registry import ode_kinds, wired_kinds
 from derl_rnn.cells.wiring import check_arguments
-from derl_rnn.config import ODE_CELLS, WIRED_KINDS, OdeOptions, TrainConfig
-from derl_rnn.distributions import ActionDistribution
-from derl_rnn.obs_encoder import ObsEncoder
-from derl_rnn.spaces import ObsPart, action_size, obs_parts
+from derl_rnn.config import OdeOptions, TrainConfig
+from derl_rnn.data.spaces import ObsPart, action_size, obs_parts
+from derl_rnn.nets.distributions import ActionDistribution
+from derl_rnn.nets.obs_encoder import ObsEncoder
 
 tfd = tfp.distributions
 
@@ -139,7 +140,7 @@ class ActorCritic(keras.Model):
         self.obs_encoder = ObsEncoder(parts, name="obs_encoder")
         if wiring is not None:
             _check_wiring(units, wiring)
-        wired = lambda kind: wiring if kind in WIRED_KINDS else None  # noqa: E731 - the nets a wiring applies to
+        wired = lambda kind: wiring if kind in wired_kinds() else None  # noqa: E731 - the nets a wiring applies to
         self.actor = RecurrentCore(actor, units, ode, wired(actor), name="actor")
         # the layers between a core and each head (``--head-units``): a readout that is not linear in
         # the core's state, so that a memory cell need not compute the action's conjunctions itself
@@ -161,7 +162,7 @@ class ActorCritic(keras.Model):
         self._split_at = [self.actor.state_size, self.state_size - self.actor.state_size]
         # build every weight now, so optimizers and checkpoints see them all
         zeros = tf.nest.map_structure(lambda s: tf.zeros(s.shape, s.dtype), self.obs_spec(1))
-        self.act(zeros, tf.zeros((1, self.state_size)))
+        self.step(zeros, tf.zeros((1, self.state_size)))
 
     @property
     def parts(self) -> ObsPart | dict[str, ObsPart]:
@@ -195,9 +196,9 @@ class ActorCritic(keras.Model):
         """Whether XLA should compile the update: where it can, but not for a CNN in front of a
         cell without a solver, since XLA's CPU backend runs the convolutions' gradients several
         times slower than TensorFlow's own kernels; an ODE cell's unrolled sub-steps gain more
-        from XLA than that costs (``experiments/README.md``, the memory study)."""
+        from XLA than that costs."""
         kinds = {e.kind for e in (self.actor, self.critic) if e is not None}
-        return self.xla_differentiable and (not self.obs_encoder.cnns or bool(kinds & set(ODE_CELLS)))
+        return self.xla_differentiable and (not self.obs_encoder.cnns or bool(kinds & set(ode_kinds())))
 
     def initial_state(self, batch: int) -> np.ndarray:
         return np.zeros((batch, self.state_size), np.float32)
@@ -209,8 +210,8 @@ class ActorCritic(keras.Model):
         """The deterministic action: the mean, or the most likely choice of each discrete component."""
         return self.action.mode(params)
 
-    def actor_act(self, obs, state: tf.Tensor) -> tuple[tf.Tensor, tf.Tensor]:
-        """``act`` without the critic, observations (B, ...) and the actor's state (B, actor.state_size)
+    def actor_step(self, obs, state: tf.Tensor) -> tuple[tf.Tensor, tf.Tensor]:
+        """``step`` without the critic, observations (B, ...) and the actor's state (B, actor.state_size)
         -> (distribution params, next actor state): acting needs no critic."""
         feat, state = self.actor.advance(self.obs_encoder(obs), state)
         return self.policy_params(feat), state
@@ -227,7 +228,7 @@ class ActorCritic(keras.Model):
             feat = layer(feat)
         return self.v_head(feat)[..., 0]
 
-    def act(self, obs, state: tf.Tensor) -> tuple[tf.Tensor, tf.Tensor, tf.Tensor]:
+    def step(self, obs, state: tf.Tensor) -> tuple[tf.Tensor, tf.Tensor, tf.Tensor]:
         """One time step for a batch of observations (B, ...) and inner states (B, S) -> (distribution
         params, value, next state)."""
         sa, sc = tf.split(state, self._split_at, axis=-1)
@@ -256,7 +257,7 @@ class ActorCritic(keras.Model):
     def make_act(
         self, generator: tf.random.Generator, deterministic: bool = False, jit: bool = True
     ) -> tf.types.experimental.ConcreteFunction:
-        """``act`` and the choice of the action, compiled: (obs, state) -> action, log-prob, value, next
+        """The act step: ``step`` and the choice of the action, compiled: (obs, state) -> action, log-prob, value, next
         state, one call per vector step.
 
         With ``jit`` the network and the choice of the action are two XLA programs: XLA compiles
@@ -264,7 +265,7 @@ class ActorCritic(keras.Model):
         the actions and log-probs are the same bits either way (``tests/test_runner.py``)."""
         spec = [self.obs_spec(None), tf.TensorSpec((None, self.state_size), tf.float32)]
         # plain Python branching only: no AutoGraph, whose re-parsing warns once per later policy
-        forward = tf.function(self.act, jit_compile=jit, autograph=False)
+        forward = tf.function(self.step, jit_compile=jit, autograph=False)
 
         @tf.function(jit_compile=jit, autograph=False)
         def choose(params):
@@ -285,7 +286,7 @@ class ActorCritic(keras.Model):
     def make_value(self) -> tf.types.experimental.ConcreteFunction:
         spec = [self.obs_spec(None), tf.TensorSpec((None, self.state_size), tf.float32)]
         return tf.function(
-            lambda obs, state: self.act(obs, state)[1], input_signature=spec, autograph=False
+            lambda obs, state: self.step(obs, state)[1], input_signature=spec, autograph=False
         ).get_concrete_function()
 
 

@@ -14,8 +14,8 @@ import traceback
 
 from derl_rnn.cli import parse_config
 from derl_rnn.envs.ids import check_env_id
-from derl_rnn.quiet import import_tensorflow
-from derl_rnn.stop_signals import die_with_parent
+from derl_rnn.system.quiet import import_tensorflow
+from derl_rnn.system.stop_signals import die_with_parent
 
 PROG = "python -m derl_rnn.run"
 ERROR_LOG = "error.log"  # RUN_DIR/error.log: the traceback of the env's exception that stopped the run
@@ -23,7 +23,7 @@ ERROR_LOG = "error.log"  # RUN_DIR/error.log: the traceback of the env's excepti
 
 def where_to_go_on(trainer) -> str:
     """What the user types next, from what the run folder holds now."""
-    from derl_rnn.run_folder import is_started
+    from derl_rnn.run_files.run_folder import is_started
 
     again = f"{PROG} --resume {trainer.run_dir}"
     if not is_started(trainer.run_dir):
@@ -52,14 +52,14 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     die_with_parent()
     import_tensorflow()
-    from derl_rnn.envs.vec_env import EnvError
-    from derl_rnn.run_folder import Busy, new_run_dir
-    from derl_rnn.trainer import Trainer
+    from derl_rnn.envs.backends.base import EnvError
+    from derl_rnn.run_files.run_folder import Busy, new_run_dir
+    from derl_rnn.trainers import trainer_class
 
     try:
         run_dir = resume or new_run_dir(cfg)
         # builds envs and policy and reads the checkpoint: bad input and corrupt files fail here, before any write
-        trainer = Trainer(cfg, run_dir, resume=bool(resume))
+        trainer = trainer_class(cfg)(cfg, run_dir, resume=bool(resume))
     except (ValueError, Busy) as e:
         print(f"{PROG}: error: {e}", file=sys.stderr)
         return 2

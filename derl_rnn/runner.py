@@ -20,12 +20,12 @@ import threading
 import numpy as np
 import tensorflow as tf
 
-from derl_rnn.data import Rollout
+from derl_rnn.data.batches import Rollout
+from derl_rnn.data.spaces import Obs, allocate, by_key, map_obs, put, to_env
+from derl_rnn.envs.backends.base import EnvError
 from derl_rnn.envs.normalizers import ObsNormalizer, RewardScaler
 from derl_rnn.envs.pipeline import EnvPipeline
-from derl_rnn.envs.vec_env import EnvError
 from derl_rnn.policy import ActorCritic
-from derl_rnn.spaces import Obs, allocate, by_key, map_obs, put, to_env
 
 COPIES = 3  # the rollout, the sequences gathered from it, and the update's padded copy of those
 
@@ -100,7 +100,7 @@ class Runner:
 
     def attach(self, envs: EnvPipeline, obs_norm: ObsNormalizer, reward_scaler: RewardScaler) -> None:
         """Collect from ``envs`` (as many as the compiled loop's) with these normalisers: a later run
-        of a warm session (``derl_rnn.warm``) brings its own to the same compiled loop."""
+        of a warm session (``derl_rnn.trainers.warm``) brings its own to the same compiled loop."""
         if envs.num_envs != self.n:
             raise ValueError(f"the runner's loop is compiled for {self.n} envs, not {envs.num_envs}")
         self.envs, self.obs_norm, self.reward_scaler = envs, obs_norm, reward_scaler

@@ -1,4 +1,7 @@
-"""The loop: collect a rollout, cut it into sequences, update, log, checkpoint; resume from a run folder."""
+"""The loop: collect a rollout, cut it into sequences, update, log, checkpoint; resume from a run folder.
+
+Its variants (``derl_rnn.trainers``) subclass it: the overlapped update (``--overlap``) and the warm
+session of ``derl_rnn.train``, which reuses what an earlier run of the same settings compiled."""
 
 from __future__ import annotations
 
@@ -9,35 +12,38 @@ import os
 import shutil
 import sys
 import time
+from collections.abc import Callable
+from typing import TypeVar
 
 import gymnasium as gym
 import keras
 import numpy as np
 import tensorflow as tf
 
-from derl_rnn import checkpoint, run_folder, warm
+from derl_rnn.algs.algorithm import Algorithm
 from derl_rnn.algs.ppo import PPO
 from derl_rnn.algs.reinforce import Reinforce
 from derl_rnn.cells.wiring import with_defaults
 from derl_rnn.config import TrainConfig
-from derl_rnn.cpu import use_cores, use_threads
-from derl_rnn.data import Rollout
+from derl_rnn.data.batches import Rollout
+from derl_rnn.data.spaces import action_size
 from derl_rnn.envs.normalizers import ObsNormalizer, RewardScaler
 from derl_rnn.envs.pipeline import make_training_envs
 from derl_rnn.envs.spec import EnvSpec
-from derl_rnn.files import remove_temporaries
-from derl_rnn.logger import PROGRESS, TENSORBOARD, Logger, discard_logs, read_rows
-from derl_rnn.overlap import Overlap, timed
 from derl_rnn.policy import ActorCritic, build_policy
+from derl_rnn.run_files import checkpoint, run_folder
+from derl_rnn.run_files.logger import PROGRESS, TENSORBOARD, Logger, discard_logs, read_rows
 from derl_rnn.runner import Runner, check_memory
-from derl_rnn.spaces import action_size
-from derl_rnn.stop_signals import StopOnInterrupt
+from derl_rnn.system.cpu import use_cores, use_threads
+from derl_rnn.system.files import remove_temporaries
+from derl_rnn.system.stop_signals import StopOnInterrupt
 
 ALGORITHMS = {"ppo": PPO, "reinforce": Reinforce}
-# the wired cells' results, experiments/README.md's wired sections: a user who wires the ltc is told
+T = TypeVar("T")
+# the wired cells' results (experiments/RESULTS.md, "A wired policy on the cart-pole"): a user who wires the ltc is told
 WIRED_LTC = (
     "note: the wired ltc has not learned the report's cart-pole, where the same wiring of cfc or ltc_synaptic "
-    "neurons solves it (experiments/README.md, the wired policy sections)"
+    'neurons solves it (experiments/RESULTS.md, "A wired policy on the cart-pole")'
 )
 
 
@@ -62,16 +68,30 @@ def wiring_defaults(cfg: TrainConfig, outputs: int) -> tuple[TrainConfig, list[s
     return cfg, notes
 
 
+def timed(fn: Callable[[], T]) -> tuple[T, float]:
+    """(fn's result, its wall time in seconds)."""
+    start = time.perf_counter()
+    return fn(), time.perf_counter() - start
+
+
+@dataclasses.dataclass
+class Parts:
+    """The parts of a run that hold compiled programs: the policy, the algorithm (its optimizer and
+    update), the action sampler's random stream and the runner (its act step and rollout loop)."""
+
+    policy: ActorCritic
+    alg: Algorithm
+    generator: tf.random.Generator
+    runner: Runner
+
+
 class Trainer:
     """Builds everything a run needs and, with ``resume``, restores the folder's checkpoint; writes
     nothing until ``train``, so bad input or a corrupt folder fails here with the folder unchanged.
-    A folder without a checkpoint (stopped before its first one) has nothing to resume: it starts over.
-    With ``reuse_compiled`` it takes the programs an earlier Trainer of the same settings compiled, and
-    leaves its own for a later one when ``train`` ends (``derl_rnn.warm``): its ``policy`` is then
-    the next such Trainer's too."""
+    A folder without a checkpoint (stopped before its first one) has nothing to resume: it starts over."""
 
-    def __init__(self, cfg: TrainConfig, run_dir: str, resume: bool = False, reuse_compiled: bool = False):
-        self.cfg, self.run_dir, self.reuse_compiled = cfg, run_dir, reuse_compiled
+    def __init__(self, cfg: TrainConfig, run_dir: str, resume: bool = False):
+        self.cfg, self.run_dir = cfg, run_dir
         use_cores(cfg.cores)  # first: the threads TensorFlow starts with its first op inherit the cores
         use_threads(cfg.threads)  # and it fixes their number then
         keras.utils.set_random_seed(cfg.seed)
@@ -84,14 +104,8 @@ class Trainer:
         self.obs_norm = ObsNormalizer(fresh.parts, enabled=cfg.norm_obs)
         self.reward_scaler = RewardScaler(cfg.num_envs, cfg.gamma, enabled=cfg.norm_reward)
         self.rng = np.random.default_rng(cfg.seed)
-        self.compiled = warm.take(cfg) if reuse_compiled else None
-        if self.compiled:
-            self.compiled.restart(fresh, cfg.seed)
-            self.compiled.runner.attach(self.envs, self.obs_norm, self.reward_scaler)
-        else:
-            self.compiled = self._build(fresh, spaces)
-        self.policy, self.alg, self.generator = self.compiled.policy, self.compiled.alg, self.compiled.generator
-        self.runner, self.overlap = self.compiled.runner, self.compiled.overlap
+        self.parts = parts = self.build_parts(fresh, spaces)
+        self.policy, self.alg, self.generator, self.runner = parts.policy, parts.alg, parts.generator, parts.runner
         self.env_steps = self.update = 0
         self.saved_env_steps: int | None = None  # the env steps of the folder's checkpoint; None: it has none
         self.stop_signal: int | None = None  # what stopped train() early, if a signal did
@@ -103,18 +117,23 @@ class Trainer:
             self.saved_env_steps = self.env_steps
             self.check_history()
 
-    def _build(self, policy: ActorCritic, spaces: tuple[gym.Space, gym.Space]) -> warm.Compiled:
-        """What the run compiles, built around ``policy``."""
+    def build_parts(
+        self, policy: ActorCritic, spaces: tuple[gym.Space, gym.Space], actor: ActorCritic | None = None
+    ) -> Parts:
+        """What the run compiles, built around ``policy``; the runner acts with ``actor`` (default: the
+        policy itself) on this Trainer's envs and normalisers."""
         cfg = self.cfg
-        alg = ALGORITHMS[cfg.alg](policy, cfg)
         generator = tf.random.Generator.from_seed(cfg.seed)
-        # with --overlap the actor acts with a copy of the weights, one update behind
-        overlap = Overlap(policy, build_policy(cfg, *spaces)) if cfg.overlap else None
-        actor = overlap.actor if overlap else policy
         runner = Runner(
-            self.envs, actor, self.obs_norm, self.reward_scaler, generator, jit=cfg.jit, reset_state=cfg.reset_state
+            self.envs,
+            actor or policy,
+            self.obs_norm,
+            self.reward_scaler,
+            generator,
+            jit=cfg.jit,
+            reset_state=cfg.reset_state,
         )
-        return warm.Compiled(policy, alg, generator, runner, overlap)
+        return Parts(policy, ALGORITHMS[cfg.alg](policy, cfg), generator, runner)
 
     def save(self) -> None:
         info = {
@@ -156,29 +175,11 @@ class Trainer:
             )
 
     def iterate(self) -> tuple[dict, list]:
-        """One update: collect, cut into windows, update (with ``--overlap``, the update on the
-        rollout collected during the last one, while the next is collected). -> (metrics, episodes
-        that ended in the rollout it trained on)."""
-        if self.overlap:
-            return self._iterate_overlapped()
+        """One update: collect, cut into windows, update -> (metrics, episodes that ended in the
+        rollout it trained on)."""
         rollout, rollout_s = timed(lambda: self._collect(self.env_steps))
         metrics, update_s = timed(lambda: self._learn(rollout))
         metrics.update(rollout_s=rollout_s, update_s=update_s, iteration_s=rollout_s + update_s)
-        return self._advance(rollout, metrics)
-
-    def _iterate_overlapped(self) -> tuple[dict, list]:
-        start = time.perf_counter()
-        first_s = 0.0
-        rollout = self.overlap.pending
-        if rollout is None:  # a start or a resume: nothing was collected during an update
-            self.overlap.sync()
-            rollout, first_s = timed(lambda: self._collect(self.env_steps))
-        collected = self.env_steps + rollout.steps
-        more = collected < self.cfg.total_steps
-        metrics, rollout_s, update_s = self.overlap.run(
-            lambda: self._learn(rollout), lambda: self._collect(collected) if more else None
-        )
-        metrics.update(rollout_s=first_s + rollout_s, update_s=update_s, iteration_s=time.perf_counter() - start)
         return self._advance(rollout, metrics)
 
     def _collect(self, collected: int) -> Rollout:
@@ -212,8 +213,6 @@ class Trainer:
         finally:
             self.envs.close()
             lock.release()
-            if self.reuse_compiled:  # for a later run of the same settings in this process
-                warm.keep(self.cfg, self.compiled)
 
     def _prepare_folder(self) -> None:
         history = os.path.join(self.run_dir, run_folder.HISTORY)
@@ -250,21 +249,7 @@ class Trainer:
                         self.save()
                         self.saved_env_steps = self.env_steps
             if stop.requested:
-                self._drop_pending()
                 raise KeyboardInterrupt
         finally:
             self.stop_signal = stop.signum
             logger.close()
-            if self.overlap:
-                self.overlap.close()
-
-    def _drop_pending(self) -> None:
-        """A stop with --overlap leaves a rollout collected and not trained on: not checkpointed."""
-        if self.overlap and self.overlap.pending is not None:
-            steps = self.overlap.pending.steps
-            self.overlap.pending = None
-            print(
-                f"note: the {steps:,} steps collected during the last update were not trained on and are dropped "
-                "(--overlap); a resume collects afresh from the checkpoint",
-                file=sys.stderr,
-            )

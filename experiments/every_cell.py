@@ -24,7 +24,7 @@ import numpy as np
 
 from derl_rnn.analysis import stats
 from derl_rnn.analysis.curves import plot_curves, read_curve
-from derl_rnn.config import POLICY_KINDS
+from derl_rnn.cells.registry import policy_kinds
 from derl_rnn.studies import experiment
 
 TASKS = {"cartpole": dict(), "masked": dict(mask_obs="2,3")}
@@ -75,7 +75,10 @@ def plot_profile(
 def main(argv: list[str] | None = None) -> int:
     p = experiment.parser(__doc__)
     p.add_argument(
-        "--kinds", type=experiment.names(POLICY_KINDS), default=list(POLICY_KINDS), help="policy kinds, comma-separated"
+        "--kinds",
+        type=experiment.names(policy_kinds()),
+        default=list(policy_kinds()),
+        help="policy kinds, comma-separated",
     )
     p.add_argument("--tasks", type=experiment.names(TASKS), default=list(TASKS), help="tasks, comma-separated")
     args = p.parse_args(argv)

@@ -33,10 +33,10 @@ import time
 
 import numpy as np
 
-from derl_rnn import run_folder
-from derl_rnn.files import TEMP_SUFFIX
-from derl_rnn.frozen_policy import load_policy
-from derl_rnn.logger import read_rows
+from derl_rnn.analysis.frozen_policy import load_policy
+from derl_rnn.run_files import run_folder
+from derl_rnn.run_files.logger import read_rows
+from derl_rnn.system.files import TEMP_SUFFIX
 
 TINY = "--env CartPole-v1 --num-envs 2 --steps-per-env 32 --units 8".split()
 PPO = "--epochs 2 --minibatches 2".split()

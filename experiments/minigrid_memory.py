@@ -34,7 +34,8 @@ import numpy as np
 from derl_rnn.analysis import stats
 from derl_rnn.analysis.agent import Agent
 from derl_rnn.analysis.curves import first_reach, plot_curves, read_curve
-from derl_rnn.config import ODE_CELLS, OdeOptions
+from derl_rnn.cells.registry import ode_kinds
+from derl_rnn.config import OdeOptions
 from derl_rnn.presets import PRESETS
 from derl_rnn.studies import experiment
 
@@ -186,7 +187,7 @@ def main(argv: list[str] | None = None) -> int:
                 seq_len=seq_len,
                 total_steps=steps,
                 seed=s,
-                **({"ode": OdeOptions(unfolds=3)} if kind in ODE_CELLS and not preset else {}),
+                **({"ode": OdeOptions(unfolds=3)} if kind in ode_kinds() and not preset else {}),
             )
             for s in range(experiment.pick(args, seeds or args.seeds, 1, 1))
         ]

@@ -24,7 +24,7 @@ from derl_rnn.analysis.agent import Agent
 from derl_rnn.analysis.failures import failure_rate
 from derl_rnn.analysis.figures import save_figure
 from derl_rnn.cli import positive_int
-from derl_rnn.run_folder import kept_steps
+from derl_rnn.run_files.run_folder import kept_steps
 from derl_rnn.studies import experiment
 
 try:  # imported by the tests, experiments/ is a package; run as a script, the script's folder is on sys.path

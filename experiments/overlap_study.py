@@ -1,4 +1,4 @@
-"""Whether ``--overlap true`` becomes PPO's default: the rule of experiments/README.md ("When overlap
+"""Whether ``--overlap true`` becomes PPO's default: the rule of experiments/DECISIONS.md ("When overlap
 becomes the default"), written before this study ran, applied to its runs.
 
 Each task trains 5 seeds with and without overlap, one build, the two runs of a seed one after the

@@ -34,7 +34,7 @@ from derl_rnn.analysis.curves import mean_band, read_curve
 from derl_rnn.analysis.figures import save_figure
 from derl_rnn.cli import positive_int
 from derl_rnn.config import OdeOptions
-from derl_rnn.run_folder import is_run, saved_step
+from derl_rnn.run_files.run_folder import is_run, saved_step
 from derl_rnn.studies import experiment
 
 try:  # imported by the tests, experiments/ is a package; run as a script, the script's folder is on sys.path

@@ -13,12 +13,12 @@ and the drawing of the cell's connections and time constants (fig. 9).
 import os
 import sys
 
-from derl_rnn import run_folder
 from derl_rnn.analysis.activations import plot_activations
 from derl_rnn.analysis.agent import Agent
 from derl_rnn.analysis.cell_drawing import draw_cell
 from derl_rnn.analysis.portraits import plot_portraits
 from derl_rnn.analysis.responses import plot_responses
+from derl_rnn.run_files import run_folder
 from derl_rnn.studies import experiment
 
 FIGURES = {"portraits": plot_portraits, "responses": plot_responses, "activations": plot_activations, "cell": draw_cell}

@@ -32,11 +32,11 @@ RTOL, ATOL = 1e-4, 1e-9  # ATOL: columns that are zero in the reference (clip_fr
 
 def first_updates(run_dir: str, updates: int = UPDATES) -> list[dict[str, str]]:
     """The main command's ``progress.csv`` rows for its first ``updates`` updates, wall-clock columns left out."""
-    from derl_rnn.quiet import import_tensorflow
+    from derl_rnn.system.quiet import import_tensorflow
 
     import_tensorflow()  # without its C++ start-up lines
     from derl_rnn.cli import parse_config
-    from derl_rnn.logger import PROGRESS, WALL_CLOCK, read_rows
+    from derl_rnn.run_files.logger import PROGRESS, WALL_CLOCK, read_rows
     from derl_rnn.trainer import Trainer
 
     trainer = Trainer(parse_config(MAIN_COMMAND)[0], run_dir)

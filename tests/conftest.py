@@ -10,8 +10,8 @@ import importlib.util
 import pytest
 
 from derl_rnn.config import TrainConfig
-from derl_rnn.cpu import usable_cores, use_threads
-from derl_rnn.quiet import import_tensorflow
+from derl_rnn.system.cpu import usable_cores, use_threads
+from derl_rnn.system.quiet import import_tensorflow
 
 WORKERS = 4
 

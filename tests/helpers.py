@@ -9,8 +9,9 @@ import tensorflow as tf
 
 from derl_rnn.cli import parse_config
 from derl_rnn.config import TrainConfig
-from derl_rnn.run_folder import write_config, write_spaces
+from derl_rnn.run_files.run_folder import write_config, write_spaces
 from derl_rnn.trainer import Trainer
+from derl_rnn.trainers import trainer_class
 
 
 def requires_extra(extra: str, module: str):
@@ -23,7 +24,8 @@ def config(*flags: str) -> TrainConfig:
 
 
 def trainer(*flags: str, run_dir: str = "/nonexistent") -> Trainer:
-    return Trainer(config(*flags), run_dir)
+    cfg = config(*flags)
+    return trainer_class(cfg)(cfg, run_dir)
 
 
 def saved_run(run_dir, *flags: str, edit=None) -> str:

@@ -11,7 +11,7 @@ from derl_rnn.analysis.agent import Agent
 from derl_rnn.analysis.failures import episode_returns, failure_rate
 from derl_rnn.analysis.render import RenderError, render_episode
 from derl_rnn.evaluate import main as evaluate
-from derl_rnn.logger import Logger
+from derl_rnn.run_files.logger import Logger
 from tests.helpers import saved_run
 
 PNG = b"\x89PNG"

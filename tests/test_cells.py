@@ -14,9 +14,10 @@ import numpy as np
 import pytest
 import tensorflow as tf
 
-from derl_rnn import cells, config
-from derl_rnn.cells import CELL_KINDS, make_cell
-from derl_rnn.cells.ode import DEFAULT_UNFOLDS, Integration, integrate, resolve
+from derl_rnn import config
+from derl_rnn.cells.make import make_cell
+from derl_rnn.cells.ode import Integration, integrate, resolve
+from derl_rnn.cells.registry import KINDS
 from tests.helpers import assert_keras_file_round_trip, directional_derivatives, loss_and_grads, np_integrate
 
 ODE_KINDS = ("ltc", "ltc_report", "ltc_tanh", "ctrnn", "node", "rnnode")
@@ -228,7 +229,7 @@ def test_keras_file_round_trip(kind, tmp_path):
     assert_keras_file_round_trip(cell, data(dtype=np.float32)[0], tmp_path)
 
 
-@pytest.mark.parametrize("kind", CELL_KINDS)
+@pytest.mark.parametrize("kind", list(KINDS))
 def test_every_kind_builds_and_steps(kind):
     cell = make_cell(kind, UNITS)
     out = keras.layers.RNN(cell)(data(dtype=np.float32)[0])
@@ -335,7 +336,8 @@ def test_a_wired_ltc_keeps_to_its_synapses_through_training_and_outputs_its_moto
 def test_the_cells_import_without_the_rest_of_derl_rnn():
     """derl_rnn.cells and every cell module need TensorFlow and Keras, not derl_rnn's config."""
     modules = ("ode", "wiring", "cfc", "cfc_wired", "ctrnn", "ltc", "ltc_centred", "ltc_synaptic", "node")
-    code = "import sys, derl_rnn.cells; " + "".join(f"import derl_rnn.cells.{m}; " for m in modules)
+    modules += ("registry", "make")
+    code = "import sys; " + "".join(f"import derl_rnn.cells.{m}; " for m in modules)
     code += "import json; print(json.dumps([m for m in sys.modules if m.startswith('derl_rnn')]))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     loaded = json.loads(out.strip().splitlines()[-1])
@@ -343,11 +345,8 @@ def test_the_cells_import_without_the_rest_of_derl_rnn():
     assert all(m == "derl_rnn" or m.startswith("derl_rnn.cells") for m in loaded), loaded
 
 
-def test_the_config_names_what_the_cells_implement():
-    """The command line checks kinds, solvers and wirings before TensorFlow loads, from config's names."""
-    assert config.ODE_CELLS == tuple(cells.ODE_CELLS) and config.CELL_KINDS == cells.CELL_KINDS
-    assert config.WIRED_KINDS == cells.WIRED_KINDS and config.WIRINGS == cells.WIRINGS
-    assert (config.SOLVERS, config.GRADS, config.DEFAULT_UNFOLDS) == (cells.SOLVERS, cells.GRADS, DEFAULT_UNFOLDS)
+def test_the_config_s_ode_options_are_the_cells_integration_options():
+    """``OdeOptions`` (the command line's) holds what ``cells.ode.resolve`` takes, with the same defaults."""
     ode_fields = [f.name for f in dataclasses.fields(config.OdeOptions)]
     assert ode_fields == [f.name for f in dataclasses.fields(Integration)]
     assert dataclasses.asdict(config.OdeOptions()) == {

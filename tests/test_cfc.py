@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 import tensorflow as tf
 
-from derl_rnn.cells import make_cell
 from derl_rnn.cells.cfc import MODES, CfCCell
 from derl_rnn.cells.cfc_wired import LAYERS, WiredCfCCell
+from derl_rnn.cells.make import make_cell
 from derl_rnn.cells.wiring import make_wiring
 from tests import helpers
 from tests.helpers import requires_extra

@@ -9,9 +9,10 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from derl_rnn import checkpoint, run_folder
-from derl_rnn.config import CELL_KINDS, CONFIG_FORMAT
-from derl_rnn.frozen_policy import load_policy
+from derl_rnn.analysis.frozen_policy import load_policy
+from derl_rnn.cells.registry import policy_kinds
+from derl_rnn.config import CONFIG_FORMAT
+from derl_rnn.run_files import checkpoint, run_folder
 from tests.helpers import saved_run, trainer
 
 TINY = ["--env", "CartPole-v1", "--num-envs", "2", "--units", "4"]
@@ -23,7 +24,7 @@ def randomise(variables, seed: int) -> None:
         v.assign(rng.normal(size=v.shape).astype(np.float32))
 
 
-@pytest.mark.parametrize("kind", ["mlp", *CELL_KINDS])
+@pytest.mark.parametrize("kind", policy_kinds())
 def test_variable_paths_are_unique_and_the_same_in_every_build(kind):
     """No per-process counters: a second policy of the same kind (in the same process, where Keras
     would number unnamed layers lstm_cell_1, ...) has the same paths."""

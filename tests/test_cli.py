@@ -124,7 +124,7 @@ def test_a_flat_config_json_still_loads():
 def test_auto_steps_the_mujoco_batch_where_it_is_faster_and_serial_elsewhere():
     """auto: the two cart-poles from MUJOCO_BATCH_FROM envs; another value is one of the choices."""
     from derl_rnn.config import MUJOCO_BATCH_ENVS, MUJOCO_BATCH_FROM
-    from derl_rnn.envs.mujoco_batch import TASKS
+    from derl_rnn.envs.backends.mujoco_batch import TASKS
 
     assert tuple(TASKS) == MUJOCO_BATCH_ENVS
     n = MUJOCO_BATCH_FROM
@@ -250,7 +250,7 @@ def test_a_first_run_reads_clean(tmp_path):
 
 # TensorFlow's import, its devices' probe (a failed CUDA call on a machine without a GPU) and a compile
 FIRST_OPS = (
-    "from derl_rnn.quiet import import_tensorflow; import_tensorflow(); import tensorflow as tf; "
+    "from derl_rnn.system.quiet import import_tensorflow; import_tensorflow(); import tensorflow as tf; "
     "tf.function(lambda x: 2 * x, jit_compile=True)(tf.ones(3))"
 )
 
@@ -275,9 +275,9 @@ def test_a_log_level_the_user_set_keeps_the_start_up_quiet(level):
 NO_TENSORFLOW = """
 import contextlib, io, runpy, sys
 for module in ("derl_rnn.studies.runs", "derl_rnn.studies.launcher", "derl_rnn.studies.experiment",
-               "derl_rnn.studies.search", "derl_rnn.envs.pipeline", "derl_rnn.envs.subprocess", "derl_rnn.run_folder",
-               "derl_rnn.stop_signals", "derl_rnn.analysis.curves", "derl_rnn.analysis.stats",
-               "derl_rnn.analysis.failures"):
+               "derl_rnn.studies.search", "derl_rnn.envs.pipeline", "derl_rnn.envs.backends.subprocess",
+               "derl_rnn.run_files.run_folder", "derl_rnn.system.stop_signals", "derl_rnn.analysis.curves",
+               "derl_rnn.analysis.stats", "derl_rnn.analysis.failures"):
     __import__(module)
 for command in ("run", "evaluate", "export", "tune"):
     sys.argv = [command, "--help"]

@@ -6,8 +6,8 @@ import sys
 
 import pytest
 
-from derl_rnn.compile_cache import FLAG, with_cache
-from derl_rnn.logger import WALL_CLOCK, read_rows
+from derl_rnn.run_files.logger import WALL_CLOCK, read_rows
+from derl_rnn.system.compile_cache import FLAG, with_cache
 
 
 def test_with_cache_adds_the_flag_once():

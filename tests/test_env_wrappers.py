@@ -11,13 +11,13 @@ import pytest
 
 from derl_rnn.analysis.agent import Agent
 from derl_rnn.cli import parse_config, to_argv
+from derl_rnn.data.spaces import obs_parts
 from derl_rnn.envs.make import make_env
 from derl_rnn.envs.pipeline import make_training_envs
 from derl_rnn.envs.spec import EnvSpec
-from derl_rnn.obs_encoder import ObsEncoder
+from derl_rnn.nets.obs_encoder import ObsEncoder
 from derl_rnn.run import main
-from derl_rnn.run_folder import read_config, write_config
-from derl_rnn.spaces import obs_parts
+from derl_rnn.run_files.run_folder import read_config, write_config
 from derl_rnn.trainer import Trainer
 from tests.helpers import config, requires_extra
 

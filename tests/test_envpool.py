@@ -9,7 +9,7 @@ from tests.helpers import requires_extra, trainer
 
 requires_extra("envpool", "envpool")
 
-from derl_rnn.envs.envpool import EnvPoolEnvs  # noqa: E402
+from derl_rnn.envs.backends.envpool import EnvPoolEnvs  # noqa: E402
 from derl_rnn.envs.pipeline import EnvPipeline  # noqa: E402
 from derl_rnn.envs.spec import EnvSpec  # noqa: E402
 

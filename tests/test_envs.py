@@ -9,12 +9,12 @@ from gymnasium.wrappers.utils import RunningMeanStd
 
 import tests.space_envs  # noqa: F401  (registers CueAndSign)
 import tests.toy_envs  # noqa: F401  (registers the Countdown envs)
+from derl_rnn.data.spaces import map_obs
+from derl_rnn.envs.backends.base import VecStep
 from derl_rnn.envs.make import sync_vec_env
 from derl_rnn.envs.normalizers import RunningMoments
 from derl_rnn.envs.pipeline import TrainingStep, make_training_envs
 from derl_rnn.envs.spec import EnvSpec
-from derl_rnn.envs.vec_env import VecStep
-from derl_rnn.spaces import map_obs
 
 
 def gymnasium_step(obs, reward, terminated, truncated, info) -> TrainingStep:
@@ -111,7 +111,7 @@ def test_the_mujoco_batch_steps_as_gymnasiums_envs(spec, steps):
 def test_the_mujoco_batchs_constants_are_those_of_gymnasiums_env(env_id, kwargs):
     """The batch reads them from public API (the constructor's arguments); this reads the numbers the
     env itself uses, so that a gymnasium release that moves one fails here, not silently in training."""
-    from derl_rnn.envs.mujoco_batch import MujocoBatchEnvs
+    from derl_rnn.envs.backends.mujoco_batch import MujocoBatchEnvs
 
     env = gym.make(env_id, **kwargs).unwrapped
     batch = MujocoBatchEnvs(EnvSpec(env_id, kwargs), 1)
@@ -123,7 +123,7 @@ def test_the_mujoco_batchs_constants_are_those_of_gymnasiums_env(env_id, kwargs)
 
 
 def test_the_mujoco_batch_refuses_what_it_does_not_know():
-    from derl_rnn.envs.mujoco_batch import MujocoBatchEnvs
+    from derl_rnn.envs.backends.mujoco_batch import MujocoBatchEnvs
 
     with pytest.raises(ValueError, match="--vec-env mujoco steps InvertedPendulum-v5, .*; not 'CartPole-v1'"):
         MujocoBatchEnvs(EnvSpec("CartPole-v1"), 2)

@@ -195,7 +195,7 @@ def test_a_warm_session_stops_each_call_at_its_first_solved_row(tmp_path, monkey
     """experiments/benchmarks/warm_session.py: a thread watches the call's progress.csv and stops it
     as Ctrl-C does, at the first row of a mean length of 950 (or at the limit, unsolved)."""
     import derl_rnn
-    from derl_rnn.stop_signals import StopOnInterrupt
+    from derl_rnn.system.stop_signals import StopOnInterrupt
     from experiments.benchmarks.warm_session import solve_once
 
     def fake_train(cfg, lengths):  # writes its rows, then trains until it is asked to stop

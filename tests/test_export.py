@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 
 from derl_rnn.analysis.agent import Agent
-from derl_rnn.config import ODE_CELLS
+from derl_rnn.cells.registry import ode_kinds
 from derl_rnn.export import ONNX_FILE, main
-from derl_rnn.run_folder import write_config
+from derl_rnn.run_files.run_folder import write_config
 from tests.helpers import config, requires_extra, saved_run
 
 STEPS = 1000
@@ -28,7 +28,7 @@ CASES = {
     "gru-head-units": ["--policy", "gru", "--head-units", "[8, 8]"],
     "lstm-masked": ["--policy", "lstm", "--mask-obs", "1,3"],
     "cfc": ["--policy", "cfc"],
-    **{kind: ["--policy", kind] for kind in ODE_CELLS},
+    **{kind: ["--policy", kind] for kind in ode_kinds()},
     "ltc-rk4": ["--policy", "ltc", "--solver", "rk4"],
     "ctrnn-euler-adjoint": ["--policy", "ctrnn", "--solver", "euler", "--grad", "adjoint"],
     "gru-discrete": ["--policy", "gru", "--env", "CartPole-v1", "--norm-obs", "false"],

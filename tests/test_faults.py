@@ -18,13 +18,13 @@ import numpy as np
 import pytest
 
 import tests.toy_envs  # noqa: F401
-from derl_rnn import run_folder
 from derl_rnn.config import PPOConfig
 from derl_rnn.evaluate import main as evaluate
-from derl_rnn.files import KILL_POINT, TEMP_SUFFIX
-from derl_rnn.logger import read_rows
 from derl_rnn.run import main
-from derl_rnn.stop_signals import DIE_WITH_PARENT, LAUNCHER_GONE, StopOnInterrupt
+from derl_rnn.run_files import run_folder
+from derl_rnn.run_files.logger import read_rows
+from derl_rnn.system.files import KILL_POINT, TEMP_SUFFIX
+from derl_rnn.system.stop_signals import DIE_WITH_PARENT, LAUNCHER_GONE, StopOnInterrupt
 from tests.helpers import requires_extra
 
 TINY = "--env CartPole-v1 --num-envs 2 --steps-per-env 32 --epochs 2 --minibatches 2 --policy gru --units 8".split()
@@ -186,7 +186,9 @@ def test_a_second_writer_is_refused_naming_the_first(copy, tmp_path, capsys):
 
 
 def test_the_lock_dies_with_its_process(tmp_path):
-    holder = "import sys, time; from derl_rnn.run_folder import Lock; Lock(sys.argv[1]); print('held', flush=True)"
+    holder = (
+        "import sys, time; from derl_rnn.run_files.run_folder import Lock; Lock(sys.argv[1]); print('held', flush=True)"
+    )
     holder += "; time.sleep(60)"
     proc = subprocess.Popen([sys.executable, "-c", holder, str(tmp_path)], stdout=subprocess.PIPE, text=True)
     assert proc.stdout.readline().strip() == "held" and run_folder.holder(str(tmp_path)) == proc.pid
@@ -246,7 +248,7 @@ def test_an_env_fault_in_a_subprocess_is_the_envs_one_line_too(tmp_path, capsys,
 
 @pytest.mark.parametrize("fault", ["nan", "nan-reward", "nan-final"])
 def test_an_envs_non_finite_number_is_stopped_before_the_statistics_see_it(fault):
-    from derl_rnn.envs.vec_env import EnvError
+    from derl_rnn.envs.backends.base import EnvError
     from tests.helpers import trainer
 
     env = ["--env", "tests.toy_envs:Faulty-v0", "--env-kwargs", json.dumps({"fault": fault, "at": 3})]
@@ -260,8 +262,8 @@ def test_an_envs_non_finite_number_is_stopped_before_the_statistics_see_it(fault
 
 
 def test_an_ended_episodes_non_finite_return_is_the_envs():
+    from derl_rnn.envs.backends.base import EnvError
     from derl_rnn.envs.pipeline import TrainingStep
-    from derl_rnn.envs.vec_env import EnvError
     from tests.helpers import trainer
 
     t = trainer(*TINY, "--jit", "false")
@@ -473,7 +475,7 @@ def test_a_launcher_gone_before_its_run_asks_to_die_with_it_still_takes_the_run(
     that has already left it to init, which the request alone would never tell."""
     out = tmp_path / "run.txt"
     run = (
-        "import time; from derl_rnn.stop_signals import die_with_parent; "
+        "import time; from derl_rnn.system.stop_signals import die_with_parent; "
         f"time.sleep(1); die_with_parent(); open({str(out)!r}, 'w').write('went on')"
     )
     launcher = (
@@ -661,7 +663,7 @@ BAD_RUNS = [
     (["--mask-obs", "7"], "index 7"),
     (["--reward", "bogus"], "'bogus'"),
     (["--critic", "none"], "--critic none"),
-    (["--wiring", "autoncp"], "--wiring has no effect here: it applies to ltc, ltc_synaptic and cfc"),
+    (["--wiring", "autoncp"], "--wiring has no effect here: it applies to cfc, ltc and ltc_synaptic"),
     (["--policy", "ltc_synaptic", "--wiring", "ncps"], "'ncps'"),
     (["--policy", "ltc_synaptic", "--wiring", "autoncp", "--wiring-args", '{{"outputs": 1}}'], "do not fit --wiring"),
     (["--run-name", "../escape"], "--run-name must be a plain folder name"),

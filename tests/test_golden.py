@@ -16,9 +16,9 @@ import numpy as np
 
 from derl_rnn.algs.ppo import PPO
 from derl_rnn.config import PPOConfig
-from derl_rnn.data import SequenceBatch
+from derl_rnn.data.batches import SequenceBatch
+from derl_rnn.data.spaces import ObsPart
 from derl_rnn.policy import ActorCritic
-from derl_rnn.spaces import ObsPart
 
 GOLDEN = os.path.join(os.path.dirname(__file__), "golden", "ppo_update.npz")
 S, L, OBS = 6, 4, 3

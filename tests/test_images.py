@@ -1,4 +1,4 @@
-"""Images of every size and layout reach a CNN that fits them (``derl_rnn/image_cnn.py``), and the
+"""Images of every size and layout reach a CNN that fits them (``derl_rnn/nets/image_cnn.py``), and the
 images that trained before the padding and the reordering existed take exactly the ops they took."""
 
 import json
@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from derl_rnn.analysis.agent import Agent
-from derl_rnn.image_cnn import PIXEL_SCALE, padding, stack
-from derl_rnn.obs_encoder import ObsEncoder
-from derl_rnn.spaces import ObsPart, image_sides, obs_part
+from derl_rnn.data.spaces import ObsPart, image_sides, obs_part
+from derl_rnn.nets.image_cnn import PIXEL_SCALE, padding, stack
+from derl_rnn.nets.obs_encoder import ObsEncoder
 from derl_rnn.trainer import Trainer
 from tests.helpers import config
 from tests.test_spaces import QUICK, TASKS, greedy_score

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import tensorflow as tf
 
-from derl_rnn.cells import make_cell
 from derl_rnn.cells.lmu import LMUCell, legendre_delay, zero_order_hold
+from derl_rnn.cells.make import make_cell
 from tests.helpers import assert_keras_file_round_trip, directional_derivatives
 
 N_IN, UNITS, BATCH, SEQ = 3, 5, 2, 4

@@ -1,6 +1,6 @@
 """The progress line: the update's time split, and a rate and ETA from recent updates only."""
 
-from derl_rnn import logger
+from derl_rnn.run_files import logger
 
 
 def test_the_eta_comes_from_recent_updates_not_the_compile(tmp_path, monkeypatch, capsys):

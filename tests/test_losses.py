@@ -6,7 +6,7 @@ import tensorflow as tf
 
 from derl_rnn.algs.ppo import ppo_loss
 from derl_rnn.algs.reinforce import reinforce_loss
-from derl_rnn.data import SequenceBatch
+from derl_rnn.data.batches import SequenceBatch
 
 MASK = np.array([[1, 1, 0], [1, 0, 0]], np.float32)
 REAL = MASK > 0
@@ -133,7 +133,7 @@ def test_a_smaller_last_rollout_reuses_the_compiled_shape_with_the_same_real_min
     shapes = []
     train = lambda arrays, perms: shapes.append((arrays["obs"].shape, perms.shape)) or tf.zeros(6)  # noqa: E731
     for steps in (16, 16, 5):  # the last one cut short, as by the budget
-        t.alg.call(train, t.alg.prepare(t.runner.collect(steps)), 0.0, t.rng)
+        t.alg.run_update(train, t.alg.prepare(t.runner.collect(steps)), 0.0, t.rng)
     assert len(set(shapes)) == 1, shapes
 
 

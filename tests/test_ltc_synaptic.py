@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 import tensorflow as tf
 
-from derl_rnn.cells import SynapticLTCCell, make_cell
-from derl_rnn.cells.ltc_synaptic import POSITIVE_WEIGHTS, RANGES
+from derl_rnn.cells.ltc_synaptic import POSITIVE_WEIGHTS, RANGES, SynapticLTCCell
+from derl_rnn.cells.make import make_cell
 from tests.helpers import (
     assert_keras_file_round_trip,
     directional_derivatives,

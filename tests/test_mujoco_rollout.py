@@ -1,4 +1,4 @@
-"""Why the MuJoCo batch (``derl_rnn/envs/mujoco_batch.py``) calls ``mj_step`` once per env from Python
+"""Why the MuJoCo batch (``derl_rnn/envs/backends/mujoco_batch.py``) calls ``mj_step`` once per env from Python
 rather than stepping every env in one C call with ``mujoco.rollout``: a state array
 (``mjSTATE_FULLPHYSICS``) leaves out the constraint solver's warm start (``qacc_warmstart``) and
 ``rollout`` does not return it, so a C stepper keeps gymnasium's numbers only if it carries each env's

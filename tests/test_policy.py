@@ -38,7 +38,7 @@ def assert_sequence_is_its_steps(policy, obs, state0):
     params, values = policy.forward_sequences(obs, *from_first_state(state0))
     state = state0
     for t in range(obs.shape[1]):
-        step_params, value, state = policy.act(obs[:, t], state)
+        step_params, value, state = policy.step(obs[:, t], state)
         np.testing.assert_allclose(step_params.numpy(), params[:, t].numpy(), rtol=1e-5, atol=1e-6)
         np.testing.assert_allclose(value.numpy(), values[:, t].numpy(), rtol=1e-5, atol=1e-6)
 
@@ -92,6 +92,6 @@ def test_a_restart_inside_a_sequence_takes_the_stored_state_there(flags):
     state = stored[:, 0]
     for t in range(obs.shape[1]):
         state = tf.where(restart[:, t, None] > 0, stored[:, t], state)
-        step_params, value, state = policy.act(obs[:, t], state)
+        step_params, value, state = policy.step(obs[:, t], state)
         np.testing.assert_allclose(step_params.numpy(), params[:, t].numpy(), rtol=1e-5, atol=1e-6)
         np.testing.assert_allclose(value.numpy(), values[:, t].numpy(), rtol=1e-5, atol=1e-6)

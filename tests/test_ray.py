@@ -12,11 +12,11 @@ import sys
 
 import pytest
 
-from derl_rnn import run_folder
 from derl_rnn.config import ReinforceConfig
-from derl_rnn.files import KILL_POINT
+from derl_rnn.run_files import run_folder
 from derl_rnn.studies.launcher import launch
 from derl_rnn.studies.runs import RunSpec
+from derl_rnn.system.files import KILL_POINT
 from tests.helpers import requires_extra
 
 requires_extra("ray", "ray.tune")

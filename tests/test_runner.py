@@ -185,7 +185,7 @@ def test_the_act_steps_two_xla_programs_give_the_bits_of_one(flags):
     def one_program(generator):
         @tf.function(jit_compile=True, autograph=False)
         def act(obs, state):
-            params, value, next_state = policy.act(obs, state)
+            params, value, next_state = policy.step(obs, state)
             d = policy.dist(params)
             action = d.sample(seed=tf.cast(generator.make_seeds(1)[:, 0], tf.int32))
             return action, d.log_prob(action), value, next_state

@@ -13,13 +13,13 @@ import tensorflow as tf
 
 import tests.space_envs  # noqa: F401  (registers the envs)
 from derl_rnn.analysis.agent import Agent
+from derl_rnn.analysis.frozen_policy import FrozenPolicy
+from derl_rnn.data.spaces import obs_parts
 from derl_rnn.envs.make import make_env
 from derl_rnn.envs.normalizers import ObsNormalizer
 from derl_rnn.envs.spec import EnvSpec
 from derl_rnn.export import ONNX_OPSET, env_obs_spec, exported_module, signatures
-from derl_rnn.frozen_policy import FrozenPolicy
-from derl_rnn.obs_encoder import ObsEncoder
-from derl_rnn.spaces import obs_parts
+from derl_rnn.nets.obs_encoder import ObsEncoder
 from derl_rnn.trainer import Trainer
 from tests.helpers import config
 
@@ -245,7 +245,7 @@ def test_what_no_policy_can_take_is_refused_with_one_line_before_anything_is_wri
 
 def test_an_action_space_no_distribution_serves_is_refused_by_name():
     with pytest.raises(ValueError, match=r"action space Tuple.* is not supported; use a Discrete"):
-        from derl_rnn.spaces import action_kind
+        from derl_rnn.data.spaces import action_kind
 
         action_kind(gym.spaces.Tuple([gym.spaces.Discrete(2)]))
 
@@ -255,7 +255,7 @@ def test_env_kwargs_reach_the_env_and_config_json(tmp_path):
     assert cfg.env_kwargs == {"lag": 2}
     assert make_env(EnvSpec.of(cfg)).unwrapped.lag == 2
     from derl_rnn.cli import to_argv
-    from derl_rnn.run_folder import read_config, write_config
+    from derl_rnn.run_files.run_folder import read_config, write_config
 
     write_config(cfg, str(tmp_path))
     assert read_config(str(tmp_path)) == cfg

@@ -7,9 +7,9 @@ import os
 import numpy as np
 import pytest
 
-from derl_rnn import checkpoint, run_folder
 from derl_rnn.cli import to_argv
 from derl_rnn.config import CONFIG_FORMAT, ReinforceConfig
+from derl_rnn.run_files import checkpoint, run_folder
 from derl_rnn.studies.launcher import launch
 from derl_rnn.studies.runs import RunSpec, plan
 

@@ -11,10 +11,10 @@ import time
 import numpy as np
 import pytest
 
-from derl_rnn import run_folder
-from derl_rnn.frozen_policy import load_policy
-from derl_rnn.logger import WALL_CLOCK
+from derl_rnn.analysis.frozen_policy import load_policy
 from derl_rnn.run import main
+from derl_rnn.run_files import run_folder
+from derl_rnn.run_files.logger import WALL_CLOCK
 
 TINY = ["--env", "CartPole-v1", "--num-envs", "2", "--steps-per-env", "32", "--epochs", "2", "--minibatches", "2"]
 
@@ -61,7 +61,7 @@ def test_the_number_of_threads_and_the_cores_change_no_number(tmp_path):
 def test_threads_set_after_tensorflow_started_stay_as_they_were_with_a_note(capsys):
     import tensorflow as tf
 
-    from derl_rnn.cpu import use_threads
+    from derl_rnn.system.cpu import use_threads
 
     tf.constant(1.0) + 1.0  # TensorFlow has started (the suite's conftest gave it 1 thread of each)
     use_threads(3)
@@ -72,7 +72,7 @@ def test_threads_set_after_tensorflow_started_stay_as_they_were_with_a_note(caps
 
 
 def test_cores_confine_every_thread_of_the_process():
-    from derl_rnn.cpu import use_cores
+    from derl_rnn.system.cpu import use_cores
 
     threads = lambda: [int(t) for t in os.listdir("/proc/self/task")]  # noqa: E731
     before = {t: os.sched_getaffinity(t) for t in threads()}
@@ -92,7 +92,7 @@ def test_saved_policy_loads_without_the_trainer(tmp_path):
     t = trainer(*TINY, "--policy", "lstm", "--units", "8", run_dir=run_dir)
     t.runner.reset(seed=0)
     t.alg.update(t.alg.prepare(t.runner.collect(32)), 0.0, t.rng)  # weights and stats move off init
-    from derl_rnn.run_folder import write_config, write_spaces
+    from derl_rnn.run_files.run_folder import write_config, write_spaces
 
     write_config(t.cfg, run_dir)
     write_spaces(run_dir, t.envs.single_observation_space, t.envs.single_action_space)
@@ -100,7 +100,7 @@ def test_saved_policy_loads_without_the_trainer(tmp_path):
     policy, obs_norm, cfg = load_policy(run_dir)
     obs = np.random.default_rng(0).normal(size=(5, 4)).astype(np.float32)
     state = np.random.default_rng(1).normal(size=(5, policy.state_size)).astype(np.float32)
-    for a, b in zip(t.policy.act(obs, state), policy.act(obs, state)):
+    for a, b in zip(t.policy.step(obs, state), policy.step(obs, state)):
         np.testing.assert_array_equal(a.numpy(), b.numpy())
     np.testing.assert_array_equal(obs_norm.rms[""].mean, t.obs_norm.rms[""].mean)
     assert obs_norm.rms[""].count == t.obs_norm.rms[""].count and obs_norm.rms[""].count > 1

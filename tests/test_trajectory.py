@@ -2,8 +2,8 @@
 
 import numpy as np
 
-from derl_rnn import trajectory
-from derl_rnn.data import Rollout, SequenceBatch
+from derl_rnn.data import trajectory
+from derl_rnn.data.batches import Rollout, SequenceBatch
 
 
 def col(*xs):

@@ -102,7 +102,7 @@ def test_a_killed_search_resumes_its_running_trial(tmp_path):
     import signal
     import subprocess
 
-    from derl_rnn import run_folder
+    from derl_rnn.run_files import run_folder
 
     space = tmp_path / "space.json"
     space.write_text(json.dumps({"lr": {"low": 1e-4, "high": 3e-3, "log": True}}))

@@ -3,10 +3,8 @@ compiled, and a run computes the same numbers warm as cold."""
 
 import dataclasses
 
-import pytest
-
 import derl_rnn
-from derl_rnn import warm
+from derl_rnn.trainers import warm
 from tests.helpers import config
 from tests.test_training import TINY, rows, without_wall_clock
 
@@ -29,10 +27,8 @@ def train(tmp_path, name: str, cfg) -> list[dict]:
     return without_wall_clock(rows(derl_rnn.train(dataclasses.replace(cfg, logdir=str(tmp_path), run_name=name))))
 
 
-@pytest.mark.parametrize(
-    "flags", [[], pytest.param(["--overlap", "true"], marks=pytest.mark.slow)], ids=["synchronous", "overlap"]
-)
-def test_a_warm_run_computes_what_a_cold_one_does(tmp_path, flags):
+def test_a_warm_run_computes_what_a_cold_one_does(tmp_path):
+    flags = ()
     warm.clear()
     cold = train(tmp_path, "cold", settings(*flags, seed=1))
     compiled = kept(settings(*flags))

@@ -2,7 +2,7 @@
 
 ``Algorithm`` builds the optimizer, gathers the batch, compiles the update once, and refuses a
 non-finite update. A subclass says what it trains on (``targets``), how its compiled update is
-built (``compile``) and called (``call``), and which metrics it returns (``metrics``: the
+built (``build_update``) and called (``run_update``), and which metrics it returns (``metrics``: the
 compiled update returns them as a dict by these names, and the log keeps this order).
 """
 
@@ -17,7 +17,7 @@ import numpy as np
 import tensorflow as tf
 
 from derl_rnn.config import TrainConfig
-from derl_rnn.data import Rollout, SequenceBatch
+from derl_rnn.data.batches import Rollout, SequenceBatch
 from derl_rnn.policy import ActorCritic
 
 
@@ -75,7 +75,7 @@ class Algorithm(abc.ABC):
         """The optimizer, built by ``__init__`` over the policy's variables."""
 
     def restart(self) -> None:  # noqa: B027 (a hook: only PPO has something to forget)
-        """Start a new run with the compiled update of this one (``derl_rnn.warm``): forget what the
+        """Start a new run with the compiled update of this one (``derl_rnn.trainers.warm``): forget what the
         update's driver learned of this run's batches."""
 
     @abc.abstractmethod
@@ -83,11 +83,11 @@ class Algorithm(abc.ABC):
         """(T, N) per-step training targets (returns, advantages, ...) of a rollout."""
 
     @abc.abstractmethod
-    def compile(self, arrays: dict[str, np.ndarray]) -> Callable:
-        """The update as one tf.function over the batch's arrays (and what ``call`` adds) -> its
+    def build_update(self, arrays: dict[str, np.ndarray]) -> Callable:
+        """The update as one tf.function over the batch's arrays (and what ``run_update`` adds) -> its
         metrics by name."""
 
-    def call(
+    def run_update(
         self, update: Callable, batch: SequenceBatch, progress: float, rng: np.random.Generator
     ) -> dict[str, tf.Tensor]:
         """Run the compiled update on ``batch`` -> its metrics by name."""
@@ -108,8 +108,8 @@ class Algorithm(abc.ABC):
     def update(self, batch: SequenceBatch, progress: float, rng: np.random.Generator) -> dict[str, Any]:
         """One update on ``batch``; ``progress`` in [0, 1) is the share of training done."""
         if self._update is None:
-            self._update = self.compile(batch.arrays())
-        values = self.call(self._update, batch, progress, rng)
+            self._update = self.build_update(batch.arrays())
+        values = self.run_update(self._update, batch, progress, rng)
         metrics = {name: float(values[name]) for name in self.metrics}
         check_finite(metrics, f"the {self.name} update")
         metrics.update(self.diagnostics(batch))

@@ -20,12 +20,12 @@ import keras
 import numpy as np
 import tensorflow as tf
 
-from derl_rnn import trajectory
 from derl_rnn.algs.algorithm import Algorithm, batch_signature, check_shapes, masked_mean, policy_terms
 from derl_rnn.config import PPOConfig
-from derl_rnn.data import Rollout, SequenceBatch
+from derl_rnn.data import trajectory
+from derl_rnn.data.batches import Rollout, SequenceBatch
+from derl_rnn.data.spaces import map_obs
 from derl_rnn.policy import ActorCritic
-from derl_rnn.spaces import map_obs
 
 
 def ppo_loss(
@@ -124,7 +124,7 @@ class PPO(Algorithm):
         )
         return {"logp": rollout.logp, "value": rollout.value, "adv": adv, "ret": ret}
 
-    def call(
+    def run_update(
         self, update: Callable, batch: SequenceBatch, progress: float, rng: np.random.Generator
     ) -> dict[str, tf.Tensor]:
         """Anneal the learning rate, shuffle, and pad the batch to the minibatches' rounded-up size."""
@@ -141,7 +141,7 @@ class PPO(Algorithm):
         padded = {k: map_obs(pad, v) for k, v in batch.arrays().items()}
         return update(padded, perms)
 
-    def compile(self, arrays: dict[str, np.ndarray]) -> Callable:
+    def build_update(self, arrays: dict[str, np.ndarray]) -> Callable:
         c, policy, opt = self.cfg, self.policy, self.optimizer
         variables = policy.trainable_variables
 

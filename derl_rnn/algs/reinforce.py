@@ -13,10 +13,10 @@ import keras
 import numpy as np
 import tensorflow as tf
 
-from derl_rnn import trajectory
 from derl_rnn.algs.algorithm import Algorithm, batch_signature, check_shapes, masked_mean, policy_terms
 from derl_rnn.config import ReinforceConfig
-from derl_rnn.data import Rollout, SequenceBatch
+from derl_rnn.data import trajectory
+from derl_rnn.data.batches import Rollout, SequenceBatch
 from derl_rnn.policy import ActorCritic
 
 
@@ -67,7 +67,7 @@ class Reinforce(Algorithm):
         adv = trajectory.standardize_per_episode(ret - baseline, trajectory.episode_ids(done), rollout.valid)
         return {"ret": ret, "adv": adv, **({"value": rollout.value} if self.policy.has_critic else {})}
 
-    def compile(self, arrays: dict[str, np.ndarray]) -> Callable:
+    def build_update(self, arrays: dict[str, np.ndarray]) -> Callable:
         c, policy, opt = self.cfg, self.policy, self.optimizer
         variables = policy.trainable_variables
 

@@ -7,7 +7,7 @@ the ``FrozenPolicy``, as the export does. ``rollout`` records what happens.
 
 from __future__ import annotations
 
-from derl_rnn.quiet import import_tensorflow
+from derl_rnn.system.quiet import import_tensorflow
 
 import_tensorflow()  # scripts reach TensorFlow through this module: without its C++ start-up lines
 
@@ -15,13 +15,13 @@ import gymnasium as gym
 import numpy as np
 import tensorflow as tf
 
+from derl_rnn.analysis.frozen_policy import FrozenPolicy, load_policy
 from derl_rnn.config import TrainConfig
+from derl_rnn.data.spaces import map_obs, obs_parts
 from derl_rnn.envs.make import make_env
 from derl_rnn.envs.normalizers import ObsNormalizer
 from derl_rnn.envs.spec import EnvSpec
-from derl_rnn.frozen_policy import FrozenPolicy, load_policy
 from derl_rnn.policy import ActorCritic
-from derl_rnn.spaces import map_obs, obs_parts
 
 
 class Agent:

@@ -16,7 +16,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from derl_rnn.analysis.figures import save_figure
-from derl_rnn.logger import PROGRESS, TENSORBOARD, read_rows
+from derl_rnn.run_files.logger import PROGRESS, TENSORBOARD, read_rows
 
 
 def read_curve(run_dir: str, y: str = "episode_length", x: str = "step") -> tuple[np.ndarray, np.ndarray]:

@@ -24,8 +24,8 @@ A ``wiring`` (``cells/wiring.py``'s arguments, as for the synaptic LTC) keeps W_
 its synapses (the absent ones start at 0 and get no gradient) and makes the motor neurons
 0 .. motor-1 the cell's outputs. Its polarities do not apply: this LTC has one reversal
 potential per neuron, not one per synapse, and its weights take either sign.
-experiments/README.md ("Why the LTC could not remember, and a centred LTC that can") compares it with
-the report's LTC on the masked cart-pole.
+experiments/DECISIONS.md ("Which LTC `--policy ltc` should be") compares it with the report's LTC
+on the masked cart-pole.
 """
 
 import math
@@ -43,7 +43,7 @@ class CentredLTCCell(LTCCell):
     """LTC with a resting potential per neuron, initialised so that the state starts centred."""
 
     # the fused step at 3 sub-steps learns as rk4 x 6 does and trains at the GRU's rate
-    # (experiments/README.md, "The LTC's solver for speed")
+    # (experiments/DECISIONS.md, "The LTC's solver for speed")
     auto_solver, auto_unfolds = "semi_implicit", 3
 
     def __init__(

@@ -8,7 +8,7 @@ and b (zeros) are the ``OdeCell`` synapse weights.
   ignoring the incoming state. W_proj and b_proj start at zero, so the initial output is
   the bounded flow alone, |x(dt)| < dt, and the linear path W_proj I grows only as far as
   training takes it (a large linear path at the start collapses the critic's value;
-  experiments/README.md, "Every policy kind on the cart-pole").
+  experiments/RESULTS.md, "Every policy kind on the cart-pole").
 - RNN-ODE: x carries over from one env step to the next, and f has a unit leak,
   f = tanh(W_in I + W_rec x + b) - gamma x with gamma = 1 fixed. Then
   |x_i| <= max(|x_i(0)|, 1/gamma) for any weights (dx_i/dt < 0 wherever x_i > 1/gamma), so

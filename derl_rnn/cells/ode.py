@@ -45,9 +45,7 @@ import tensorflow as tf
 import tensorflow_probability as tfp
 from keras import ops
 
-SOLVERS = ("auto", "euler", "rk4", "semi_implicit", "dopri")
-GRADS = ("bptt", "adjoint")
-DEFAULT_UNFOLDS = 6
+from derl_rnn.cells.registry import DEFAULT_UNFOLDS, GRADS, SOLVERS
 
 Params = Sequence[tf.Tensor]
 # f(x, u, params) -> dx/dt; must use only its arguments (no captured weights).

@@ -6,8 +6,9 @@ import this package too):
 - ``wrappers``: the report's reward, a Dict or Tuple observation flattened, the previous action
   and reward, MiniGrid's three navigation actions;
 - ``user_wrappers``: the user's wrappers (``--env-wrappers``), imported and put around the env;
-- ``vec_env``: ``VecEnv``, the interface of the backends (``reset``, ``step -> VecStep``), and the
-  choice among them (``--vec-env``): ``serial``, ``subprocess`` (async), ``envpool``, ``mujoco_batch``;
+- ``backends``: the backends that step the envs, each behind ``backends.base``'s interface
+  (``reset``, ``step -> VecStep``): ``serial``, ``subprocess`` (async), ``envpool``, ``mujoco_batch``;
+- ``vec_env``: the choice among them (``--vec-env``), above them all;
 - ``pipeline``: ``EnvPipeline``, the training's view above every backend: the reward, the mask,
   the extras, the episode statistics and the checks, once;
 - ``normalizers``: the observation and reward statistics that travel with the checkpoint.

@@ -18,11 +18,11 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 
 from derl_rnn.config import REWARDS
+from derl_rnn.data.spaces import action_kind, obs_parts
 from derl_rnn.envs.ids import check_env_id
 from derl_rnn.envs.spec import EnvSpec
 from derl_rnn.envs.user_wrappers import apply_wrappers
 from derl_rnn.envs.wrappers import CartpoleReportReward, Extras, FlatObs, PreviousActionReward
-from derl_rnn.spaces import action_kind, obs_parts
 
 
 def observation_mask(dim: int, mask_obs: Sequence[int]) -> np.ndarray:

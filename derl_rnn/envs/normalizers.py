@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from derl_rnn.spaces import Obs, ObsPart, by_key
+from derl_rnn.data.spaces import Obs, ObsPart, by_key
 
 
 class RunningMoments:

@@ -1,6 +1,6 @@
 """The envs as training sees them, the same above every backend (``EnvPipeline``).
 
-A backend (``envs.vec_env``) returns its envs' own step. Above it, once for all backends, this
+A backend (``envs.backends``) returns its envs' own step. Above it, once for all backends, this
 applies what the run adds to the env: the episode statistics (the env's own return and length,
 whatever reward it trains on), the training reward (``--reward``), the masked entries
 (``--mask-obs``) and the previous action and reward (``--obs-extras``), by the functions that
@@ -14,11 +14,12 @@ from typing import NamedTuple
 
 import numpy as np
 
+from derl_rnn.data.spaces import Obs, by_key, obs_parts
+from derl_rnn.envs.backends.base import EnvError, VecEnv, VecStep
 from derl_rnn.envs.make import observation_mask, training_space
 from derl_rnn.envs.spec import EnvSpec
-from derl_rnn.envs.vec_env import EnvError, VecEnv, VecStep, make_backend
+from derl_rnn.envs.vec_env import make_backend
 from derl_rnn.envs.wrappers import Extras, report_reward
-from derl_rnn.spaces import Obs, by_key, obs_parts
 
 
 class TrainingStep(NamedTuple):

@@ -1,7 +1,8 @@
 """``EnvSpec``: which env a run trains on, how it is wrapped, and where its copies step.
 
 It is made once from the run's config and passed whole to whatever makes envs: the trainer,
-the backends, evaluation, the analysis tools and the export.
+the backends, evaluation, the analysis tools and the export. Making it checks what the config
+cannot check without the envs: that the user's wrappers can be imported.
 """
 
 from __future__ import annotations
@@ -9,7 +10,7 @@ from __future__ import annotations
 import dataclasses
 from typing import TYPE_CHECKING, Any
 
-from derl_rnn.envs.user_wrappers import Wrappers, parse_wrappers
+from derl_rnn.envs.user_wrappers import Wrappers, check_wrappers, parse_wrappers
 
 if TYPE_CHECKING:
     from derl_rnn.config import TrainConfig
@@ -34,6 +35,8 @@ class EnvSpec:
 
     @classmethod
     def of(cls, cfg: TrainConfig) -> EnvSpec:
+        """The env ``cfg`` trains on; a ValueError (one line) where its wrappers cannot be imported."""
+        check_wrappers(cfg.env_wrappers)
         return cls(
             cfg.env,
             dict(cfg.env_kwargs),

@@ -12,7 +12,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from derl_rnn.spaces import flat_leaves, map_obs, obs_part
+from derl_rnn.data.spaces import flat_leaves, map_obs, obs_part
 
 
 class CartpoleReportReward(gym.Wrapper):

@@ -1,6 +1,6 @@
 """MiniGrid's memory task (the ``minigrid`` extra): MemoryS9 with a 3x3 view and the three
 navigation actions, at the settings of the reference recurrent PPO that solved it, with its model,
-and with the view one-hot (experiments/README.md, MiniGrid's memory task).
+and with the view one-hot (experiments/DECISIONS.md, "When the preset's view becomes one-hot").
 
 The settings of "recurrent-ppo-truncated-bptt" (its ``configs/minigrid.yaml``): 16 envs x 256
 steps, 4 epochs x 8 minibatches, sequences of 8, a constant lr of 2e-4, entropy 0.001, and its

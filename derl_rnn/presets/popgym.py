@@ -1,7 +1,7 @@
 """POPGym's memory tasks (Morad et al. 2023; the ``popgym`` extra), the env given with ``--env``.
 
-Found by the pilot in experiments/README.md (two candidates, three envs, the rule written before
-their runs) and frozen before the study that ``experiments/popgym_memory.py`` runs at it.
+Found by the pilot of experiments/DECISIONS.md ("The preset `popgym`": two candidates, three envs,
+the rule written before their runs) and frozen before the study that ``experiments/popgym_memory.py`` runs at it.
 """
 
 from typing import Any

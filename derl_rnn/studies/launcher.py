@@ -18,11 +18,11 @@ import time
 from collections.abc import Callable, Mapping
 from typing import Any
 
-from derl_rnn import run_folder
 from derl_rnn.cli import Parser, positive_int
-from derl_rnn.compile_cache import with_cache
-from derl_rnn.cpu import CAN_PIN, usable_cores
+from derl_rnn.run_files import run_folder
 from derl_rnn.studies.runs import STOPPING, RunSpec, plan, run_to_total, with_cpus
+from derl_rnn.system.compile_cache import with_cache
+from derl_rnn.system.cpu import CAN_PIN, usable_cores
 
 BACKENDS = ("local", "ray")
 XLA_CACHE = "xla_cache"  # ROOT/xla_cache: XLA's compiled programs, shared by the sweep's runs

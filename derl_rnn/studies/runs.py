@@ -30,10 +30,10 @@ import sys
 import threading
 from collections.abc import Mapping
 
-from derl_rnn import run_folder
 from derl_rnn.cli import to_argv
 from derl_rnn.config import TrainConfig
-from derl_rnn.stop_signals import DIE_WITH_PARENT
+from derl_rnn.run_files import run_folder
+from derl_rnn.system.stop_signals import DIE_WITH_PARENT
 
 
 @dataclasses.dataclass(frozen=True)

@@ -36,12 +36,12 @@ from typing import Any
 
 import numpy as np
 
-from derl_rnn import run_folder
 from derl_rnn.cli import Parser, parse_config, positive_int
 from derl_rnn.config import TrainConfig, from_dict
-from derl_rnn.quiet import import_tensorflow
+from derl_rnn.run_files import run_folder
 from derl_rnn.studies.launcher import add_launch_flags, launch, launch_options
 from derl_rnn.studies.runs import RunSpec, request_stop
+from derl_rnn.system.quiet import import_tensorflow
 
 PROG = "python -m derl_rnn.tune"
 REPORTS = 10  # intermediate values per trial, at each tenth of its budget

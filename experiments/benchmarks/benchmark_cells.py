@@ -34,7 +34,7 @@ import subprocess
 import sys
 import time
 
-from derl_rnn.quiet import import_tensorflow
+from derl_rnn.system.quiet import import_tensorflow
 
 BATCH, SEQ, UNITS, N_IN, ENVS = 64, 16, 32, 4, 16
 
@@ -53,7 +53,7 @@ def ncps_cell(kind: str):
 def build(kind: str, solver: str, grad: str, unfolds: int = 6):
     import keras
 
-    from derl_rnn.cells import make_cell
+    from derl_rnn.cells.make import make_cell
 
     keras.utils.set_random_seed(0)
     if kind.startswith("ncps"):

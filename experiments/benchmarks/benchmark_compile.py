@@ -1,4 +1,4 @@
-"""First-update time with a cold and with a warm XLA compilation cache (``derl_rnn.compile_cache``).
+"""First-update time with a cold and with a warm XLA compilation cache (``derl_rnn.system.compile_cache``).
 
 For GRU 64 and LTC 16 (rk4 x 6) at L = 1 and L = 8 on InvertedPendulum-v5 (PPO defaults: a
 2048-step rollout, 10 x 32 minibatches): one run of two updates with an empty cache folder, then
@@ -19,7 +19,7 @@ import sys
 import tempfile
 import time
 
-from derl_rnn.compile_cache import with_cache
+from derl_rnn.system.compile_cache import with_cache
 
 
 def two_updates(policy: str, seq_len: int, logdir: str, cache: str) -> tuple[float, float, float, float]:

@@ -23,10 +23,10 @@ from collections.abc import Callable
 
 import numpy as np
 
+from derl_rnn.cells.registry import policy_kinds
 from derl_rnn.cli import parse_config
-from derl_rnn.config import POLICY_KINDS
 from derl_rnn.export import ONNX_FILE, export
-from derl_rnn.run_folder import write_config
+from derl_rnn.run_files.run_folder import write_config
 from derl_rnn.trainer import Trainer
 
 
@@ -86,7 +86,7 @@ def measure(kind: str, calls: int, warmup: int, onnx: bool) -> tuple[int, dict[s
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--policies", default=",".join(POLICY_KINDS), help="comma-separated policy kinds")
+    p.add_argument("--policies", default=",".join(policy_kinds()), help="comma-separated policy kinds")
     p.add_argument("--calls", type=int, default=2000, help="timed calls per figure")
     p.add_argument("--warmup", type=int, default=200, help="untimed calls first")
     args = p.parse_args()

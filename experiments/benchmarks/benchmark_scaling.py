@@ -40,7 +40,7 @@ def measure(flags: list[str], repeats: int) -> dict[str, float]:
     """Runs in the child process: -> steps/s, seconds of rollout and of update, first update, peak RSS."""
     import resource
 
-    from derl_rnn.quiet import import_tensorflow
+    from derl_rnn.system.quiet import import_tensorflow
 
     import_tensorflow()
     from mujoco_limit import mujoco_rate

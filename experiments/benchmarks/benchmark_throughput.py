@@ -35,7 +35,7 @@ import time
 
 import numpy as np
 
-from derl_rnn.quiet import import_tensorflow
+from derl_rnn.system.quiet import import_tensorflow
 
 import_tensorflow()  # before the imports below load it, so without TensorFlow's C++ start-up lines
 from mujoco_limit import median_rate, mujoco_rate  # noqa: E402  (beside this script)

@@ -19,7 +19,7 @@ import statistics
 import time
 from collections.abc import Callable
 
-from derl_rnn.quiet import import_tensorflow
+from derl_rnn.system.quiet import import_tensorflow
 
 import_tensorflow()  # before the imports below load it, so without TensorFlow's C++ start-up lines
 import tensorflow as tf  # noqa: E402

@@ -4,7 +4,7 @@ mean episode length >= 950, with a cold and a warm XLA cache, and in a warm sess
 
 Each run is ``python -m derl_rnn.run SETTING --seed S`` started by this script, which watches its
 ``progress.csv`` and stops it at the first row whose ``episode_length`` (the mean of the last 20 ended
-episodes) reaches 950. "cold" gives the run an empty XLA cache folder (``derl_rnn/compile_cache.py``),
+episodes) reaches 950. "cold" gives the run an empty XLA cache folder (``derl_rnn/system/compile_cache.py``),
 "warm" the folder its cold run filled, so the two runs of a seed compute the same numbers and differ
 only in what they compile. Runs go one at a time, cold then warm for each seed, so that they share
 the machine with nothing of each other.
@@ -33,9 +33,9 @@ import time
 import numpy as np
 
 from derl_rnn.cli import Parser, positive_int
-from derl_rnn.compile_cache import with_cache
-from derl_rnn.logger import read_rows
+from derl_rnn.run_files.logger import read_rows
 from derl_rnn.studies.experiment import CONVERGED_LENGTH, names, write_table
+from derl_rnn.system.compile_cache import with_cache
 
 REPORT = ["--preset", "cartpole-report", "--total-steps", "400000"]  # fig. 14's protocol
 # label -> the flags of python -m derl_rnn.run after it (the fast presets do not anneal their learning

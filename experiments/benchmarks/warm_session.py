@@ -3,7 +3,7 @@ process, as a researcher in a notebook calls it, after a first call of the same 
 
 One process imports derl_rnn, solves a ``SETTING`` of ``time_to_solve.py`` once with a seed of its
 own (the first call, which compiles), then once per seed ``0 .. --seeds - 1``: each of these is a
-later call, reusing the first's compiled programs (``derl_rnn.warm``). A thread watches the run's
+later call, reusing the first's compiled programs (``derl_rnn.trainers.warm``). A thread watches the run's
 ``progress.csv`` and, at its first row whose mean episode length reaches 950, notes the seconds
 since the call and stops the run as Ctrl-C does. Writes ``ROOT/session-SETTING.csv`` (per call: the
 seed, seconds from the call, training seconds, env steps; the first call's seed is ``--seeds``).

@@ -15,9 +15,9 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
+from derl_rnn.envs.backends.base import VecStep
 from derl_rnn.envs.make import make_base_env
 from derl_rnn.envs.spec import EnvSpec
-from derl_rnn.envs.vec_env import VecStep
 
 
 class EnvPoolEnvs:

@@ -13,10 +13,10 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
+from derl_rnn.data.spaces import Obs, allocate, put
+from derl_rnn.envs.backends.base import VecStep, env_failure
 from derl_rnn.envs.make import make_base_env
 from derl_rnn.envs.spec import EnvSpec
-from derl_rnn.envs.vec_env import VecStep, env_failure
-from derl_rnn.spaces import Obs, allocate, put
 
 
 class SerialEnvs:

@@ -11,20 +11,20 @@ to an observation and an action is the runner's, applied to tensors: the mask of
 
 from __future__ import annotations
 
-from derl_rnn.quiet import import_tensorflow
+from derl_rnn.system.quiet import import_tensorflow
 
 import_tensorflow()  # a user's script may reach TensorFlow through load_policy: without its C++ start-up lines
 
 import numpy as np
 import tensorflow as tf
 
-from derl_rnn import checkpoint, run_folder
 from derl_rnn.config import TrainConfig
+from derl_rnn.data.spaces import EnvAction
 from derl_rnn.envs.make import observation_mask
 from derl_rnn.envs.normalizers import ObsNormalizer, normalise
 from derl_rnn.envs.spec import EnvSpec
 from derl_rnn.policy import ActorCritic, build_policy
-from derl_rnn.spaces import EnvAction
+from derl_rnn.run_files import checkpoint, run_folder
 
 
 def load_policy(run_dir: str, step: int | None = None) -> tuple[ActorCritic, ObsNormalizer, TrainConfig]:
@@ -89,10 +89,10 @@ class FrozenPolicy:
 
     def actor(self, obs, state: tf.Tensor) -> tuple[tf.Tensor, tf.Tensor]:
         """The actor alone, from its own state (B, actor.state_size) -> (action, next actor state)."""
-        params, next_state = self.policy.actor_act(self.observe(obs), state)
+        params, next_state = self.policy.actor_step(self.observe(obs), state)
         return self.to_env(params), next_state
 
     def __call__(self, obs, state: tf.Tensor) -> tuple[tf.Tensor, tf.Tensor, tf.Tensor]:
         """Actor and critic, from the whole inner state (B, S) -> (action, value, next state)."""
-        params, value, next_state = self.policy.act(self.observe(obs), state)
+        params, value, next_state = self.policy.step(self.observe(obs), state)
         return self.to_env(params), value, next_state

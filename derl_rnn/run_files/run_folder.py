@@ -3,9 +3,9 @@ TensorFlow, so the command line checks a folder before TensorFlow loads.
 
     RUN_DIR/config.json        the run's TrainConfig (``read_config``, ``write_config``)
     RUN_DIR/spaces.json        the env's observation and action spaces (``read_spaces``, ``write_spaces``)
-    RUN_DIR/checkpoint.npz     the latest checkpoint (``derl_rnn.checkpoint``'s format)
+    RUN_DIR/checkpoint.npz     the latest checkpoint (``derl_rnn.run_files.checkpoint``'s format)
     RUN_DIR/checkpoints/       with --keep-checkpoints: step-N.npz, copies of past checkpoints
-    RUN_DIR/progress.csv, tb/  the curves (``derl_rnn.logger``)
+    RUN_DIR/progress.csv, tb/  the curves (``derl_rnn.run_files.logger``)
     RUN_DIR/.lock              held by the one process that trains in the folder (``Lock``)
 
 A folder is a *run* once it has a config and a checkpoint (it can be resumed, evaluated,
@@ -23,9 +23,9 @@ import shutil
 import time
 from typing import TYPE_CHECKING
 
-from derl_rnn import checkpoint
 from derl_rnn.config import TrainConfig, from_dict
-from derl_rnn.files import replace_atomically
+from derl_rnn.run_files import checkpoint
+from derl_rnn.system.files import replace_atomically
 
 if TYPE_CHECKING:  # gymnasium loads where spaces are read or written, not for a check of the folder
     import gymnasium as gym
@@ -129,7 +129,7 @@ def write_spaces(run_dir: str, observation_space: gym.Space, action_space: gym.S
     """The spaces of the env as ``envs.make_env`` gives it (after the run's wrappers, FlatObs and
     its extras): what ``policy.build_policy`` takes. Infinite bounds are written as JSON's
     ``Infinity``, which Python's json reads."""
-    from derl_rnn.spaces import space_to_dict
+    from derl_rnn.data.spaces import space_to_dict
 
     values = {"observation": space_to_dict(observation_space), "action": space_to_dict(action_space)}
     with replace_atomically(os.path.join(run_dir, SPACES)) as f:
@@ -139,7 +139,7 @@ def write_spaces(run_dir: str, observation_space: gym.Space, action_space: gym.S
 def read_spaces(run_dir: str) -> tuple[gym.Space, gym.Space]:
     """The (observation, action) spaces ``write_spaces`` wrote when the run started. A folder
     without the file, or a file that cannot be read as spaces, is a ValueError naming it."""
-    from derl_rnn.spaces import space_from_dict
+    from derl_rnn.data.spaces import space_from_dict
 
     path = os.path.join(run_dir, SPACES)
     if not os.path.isfile(path):

@@ -18,10 +18,10 @@ import numpy as np
 from gymnasium import logger as gym_logger
 from gymnasium.vector import AutoresetMode
 
+from derl_rnn.data.spaces import Obs
+from derl_rnn.envs.backends.base import EnvError, VecStep, env_failure, misfit_step
 from derl_rnn.envs.make import make_base_env
 from derl_rnn.envs.spec import EnvSpec
-from derl_rnn.envs.vec_env import EnvError, VecStep, env_failure, misfit_step
-from derl_rnn.spaces import Obs
 
 T = TypeVar("T")
 

@@ -17,7 +17,7 @@ import gymnasium as gym
 import tensorflow as tf
 import tensorflow_probability as tfp
 
-from derl_rnn.spaces import action_kind
+from derl_rnn.data.spaces import action_kind
 
 tfd = tfp.distributions
 PAD_LOGIT = -1e9

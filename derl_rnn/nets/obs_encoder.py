@@ -14,8 +14,8 @@ import keras
 import numpy as np
 import tensorflow as tf
 
-from derl_rnn.image_cnn import cnn_input, image_cnn
-from derl_rnn.spaces import ObsPart, by_key
+from derl_rnn.data.spaces import ObsPart, by_key
+from derl_rnn.nets.image_cnn import cnn_input, image_cnn
 
 
 class ObsEncoder(keras.layers.Layer):

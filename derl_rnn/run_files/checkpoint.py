@@ -1,5 +1,5 @@
 """The checkpoint file, an npz written atomically: a kill during a save leaves the previous one
-intact. Where a run keeps its checkpoints is ``derl_rnn.run_folder``'s.
+intact. Where a run keeps its checkpoints is ``derl_rnn.run_files.run_folder``'s.
 
 A checkpoint holds the policy's weights, the optimizer's state, the observation and
 reward normalisation statistics, the step counters and every RNG's state, so a
@@ -13,7 +13,7 @@ import zipfile
 
 import numpy as np
 
-from derl_rnn.files import replace_atomically
+from derl_rnn.system.files import replace_atomically
 
 FORMAT = 2  # the arrays keyed by variable path; a file without a "format" entry is format 1
 

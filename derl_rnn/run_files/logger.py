@@ -11,7 +11,7 @@ import shutil
 import sys
 import time
 
-from derl_rnn.files import naming, replace_atomically
+from derl_rnn.system.files import naming, replace_atomically
 
 PROGRESS = "progress.csv"
 TENSORBOARD = "tb"

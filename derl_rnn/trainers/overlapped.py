@@ -14,22 +14,17 @@ the log-probs and values that the behaviour policy recorded in the rollout.
 from __future__ import annotations
 
 import concurrent.futures
+import sys
 import time
 from collections.abc import Callable
-from typing import Any, TypeVar
+from typing import Any
 
+import gymnasium as gym
 import tensorflow as tf
 
-from derl_rnn.data import Rollout
-from derl_rnn.policy import ActorCritic
-
-T = TypeVar("T")
-
-
-def timed(fn: Callable[[], T]) -> tuple[T, float]:
-    """(fn's result, its wall time in seconds)."""
-    start = time.perf_counter()
-    return fn(), time.perf_counter() - start
+from derl_rnn.data.batches import Rollout
+from derl_rnn.policy import ActorCritic, build_policy
+from derl_rnn.trainer import Parts, Trainer, timed
 
 
 class Overlap:
@@ -71,3 +66,43 @@ class Overlap:
             self.pool.shutdown()
             self.pool = None
         self.pending = None
+
+
+class OverlappedTrainer(Trainer):
+    """The loop with each update beside the next rollout; a stop drops the rollout not yet trained on."""
+
+    def build_parts(
+        self, policy: ActorCritic, spaces: tuple[gym.Space, gym.Space], actor: ActorCritic | None = None
+    ) -> Parts:
+        self.overlap = Overlap(policy, build_policy(self.cfg, *spaces))  # the actor: a copy, one update behind
+        return super().build_parts(policy, spaces, actor=self.overlap.actor)
+
+    def iterate(self) -> tuple[dict, list]:
+        """One update, on the rollout collected during the last one, while the next is collected."""
+        start = time.perf_counter()
+        first_s = 0.0
+        rollout = self.overlap.pending
+        if rollout is None:  # a start or a resume: nothing was collected during an update
+            self.overlap.sync()
+            rollout, first_s = timed(lambda: self._collect(self.env_steps))
+        collected = self.env_steps + rollout.steps
+        more = collected < self.cfg.total_steps
+        metrics, rollout_s, update_s = self.overlap.run(
+            lambda: self._learn(rollout), lambda: self._collect(collected) if more else None
+        )
+        metrics.update(rollout_s=first_s + rollout_s, update_s=update_s, iteration_s=time.perf_counter() - start)
+        return self._advance(rollout, metrics)
+
+    def _loop(self) -> None:
+        try:
+            super()._loop()
+        except KeyboardInterrupt:
+            if self.overlap.pending is not None:  # collected, not trained on, so not in the checkpoint
+                print(
+                    f"note: the {self.overlap.pending.steps:,} steps collected during the last update were not "
+                    "trained on and are dropped (--overlap); a resume collects afresh from the checkpoint",
+                    file=sys.stderr,
+                )
+            raise
+        finally:
+            self.overlap.close()

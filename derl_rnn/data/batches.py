@@ -13,8 +13,8 @@ from typing import TYPE_CHECKING, Union
 
 import numpy as np
 
-from derl_rnn import trajectory
-from derl_rnn.spaces import Obs, map_obs
+from derl_rnn.data import trajectory
+from derl_rnn.data.spaces import Obs, map_obs
 
 if TYPE_CHECKING:
     import tensorflow as tf

@@ -13,7 +13,7 @@ from __future__ import annotations
 import keras
 import tensorflow as tf
 
-from derl_rnn.spaces import image_axes, image_sides
+from derl_rnn.data.spaces import image_axes, image_sides
 
 PIXEL_SCALE = 1 / 255  # uint8 images to [0, 1]
 SMALL_UP_TO = 16  # the largest side the small stack is chosen for

@@ -26,9 +26,9 @@ import mujoco
 import numpy as np
 from gymnasium.utils import seeding
 
+from derl_rnn.envs.backends.base import VecStep
 from derl_rnn.envs.make import make_base_env
 from derl_rnn.envs.spec import EnvSpec
-from derl_rnn.envs.vec_env import VecStep
 
 
 @dataclasses.dataclass(frozen=True)
