@@ -3,13 +3,21 @@ any test's first TensorFlow op fixes them; and the suite runs on every usable co
 ``WORKERS``) where pytest-xdist is installed (the test extra): tests go to whichever worker
 is free, but a file with a module fixture that trains goes to one worker whole, so the fixture
 is built once. ``-n 0`` runs the suite in one process. The main process of a run on workers
-only hands the tests out, so it does not import TensorFlow: the workers start as soon as it does."""
+only hands the tests out, so it does not import TensorFlow: the workers start as soon as it does.
+
+The suite compiles the same small programs in many tests and in the runs they start, so it shares
+one XLA compilation cache (``derl_rnn.system.compile_cache``), a folder of its own for the session,
+unless ``TF_XLA_FLAGS`` names one; the cache changes no number (``tests/test_compile_cache.py``)."""
 
 import importlib.util
+import os
+import shutil
+import tempfile
 
 import pytest
 
 from derl_rnn.config import TrainConfig
+from derl_rnn.system.compile_cache import FLAG, with_cache
 from derl_rnn.system.cpu import usable_cores, use_threads
 from derl_rnn.system.quiet import import_tensorflow
 
@@ -20,11 +28,24 @@ def pytest_configure(config):
     config.addinivalue_line(
         "markers", "slow: takes seconds (it trains, or starts processes); the quick loop leaves it out (-m 'not slow')"
     )
+    if not hasattr(config, "workerinput") and FLAG not in os.environ.get("TF_XLA_FLAGS", ""):
+        config.xla_cache = tempfile.mkdtemp(prefix="derl_rnn-tests-xla-")  # the workers inherit the variable
+        os.environ["TF_XLA_FLAGS"] = with_cache(dict(os.environ), config.xla_cache)["TF_XLA_FLAGS"]
     if getattr(config, "workerinput", {}).get("loadgroup"):  # a worker parses the command line, not our -n
         config.option.loadgroup = True
     if hasattr(config, "workerinput") or not getattr(config.option, "numprocesses", 0):  # where tests run
         import_tensorflow()  # without its C++ start-up lines
         use_threads(TrainConfig.__dataclass_fields__["threads"].default)
+
+
+def pytest_unconfigure(config):
+    if getattr(config, "xla_cache", None):
+        shutil.rmtree(config.xla_cache, ignore_errors=True)
+
+
+def without_cache_flag() -> str:
+    """``TF_XLA_FLAGS`` without the suite's cache: for a test of the cache itself."""
+    return " ".join(f for f in os.environ.get("TF_XLA_FLAGS", "").split() if not f.startswith(FLAG))
 
 
 @pytest.hookimpl(optionalhook=True)

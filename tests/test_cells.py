@@ -138,8 +138,13 @@ def with_options(cell, **changes):
     return cell
 
 
+# the adjoint's backward solve takes seconds: the quick loop checks it on the ltc alone
 GRAD_CASES = dopri_slow(
-    [(k, "rk4", g) for k in ODE_KINDS for g in ("bptt", "adjoint")]
+    [
+        (k, "rk4", g) if k == "ltc" or g == "bptt" else pytest.param(k, "rk4", g, marks=pytest.mark.slow)
+        for k in ODE_KINDS
+        for g in ("bptt", "adjoint")
+    ]
     + [("ltc", "euler", "bptt"), ("ltc", "semi_implicit", "bptt"), ("ltc", "dopri", "bptt")]
 )
 
@@ -193,11 +198,11 @@ def test_adjoint_matches_bptt(kind, solver):
 
 GRAPH_CASES = dopri_slow(
     [
-        ("ltc", "rk4", "adjoint", False),
-        ("node", "rk4", "adjoint", False),
+        pytest.param("ltc", "rk4", "adjoint", False, marks=pytest.mark.slow),
+        pytest.param("node", "rk4", "adjoint", False, marks=pytest.mark.slow),
         ("ltc", "dopri", "bptt", False),
-        ("ltc", "rk4", "bptt", True),
-        ("ltc", "rk4", "adjoint", True),
+        pytest.param("ltc", "rk4", "bptt", True, marks=pytest.mark.slow),  # seconds of XLA compile each
+        pytest.param("ltc", "rk4", "adjoint", True, marks=pytest.mark.slow),
         ("ltc", "semi_implicit", "bptt", True),
         ("ltc", "dopri", "adjoint", True),
     ]

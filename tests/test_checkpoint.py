@@ -17,6 +17,8 @@ from tests.helpers import saved_run, trainer
 
 TINY = ["--env", "CartPole-v1", "--num-envs", "2", "--units", "4"]
 
+QUICK_KINDS = ("mlp", "gru", "lstm", "cfc", "lmu", "ltc")
+
 
 def randomise(variables, seed: int) -> None:
     rng = np.random.default_rng(seed)
@@ -24,7 +26,10 @@ def randomise(variables, seed: int) -> None:
         v.assign(rng.normal(size=v.shape).astype(np.float32))
 
 
-@pytest.mark.parametrize("kind", policy_kinds())
+# the quick loop builds one ODE cell: the others' builds take seconds each
+@pytest.mark.parametrize(
+    "kind", [k if k in QUICK_KINDS else pytest.param(k, marks=pytest.mark.slow) for k in policy_kinds()]
+)
 def test_variable_paths_are_unique_and_the_same_in_every_build(kind):
     """No per-process counters: a second policy of the same kind (in the same process, where Keras
     would number unnamed layers lstm_cell_1, ...) has the same paths."""

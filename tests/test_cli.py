@@ -172,6 +172,7 @@ def test_help_lists_every_flag_with_its_default(capsys):
     assert "semi_implicit" in " ".join(text.split())  # the choices are listed
 
 
+@pytest.mark.slow
 def test_config_json_and_tensorboard_curves_are_written(tmp_path):
     assert (
         main(

@@ -8,6 +8,7 @@ import pytest
 
 from derl_rnn.run_files.logger import WALL_CLOCK, read_rows
 from derl_rnn.system.compile_cache import FLAG, with_cache
+from tests.conftest import without_cache_flag
 
 
 def test_with_cache_adds_the_flag_once():
@@ -20,7 +21,7 @@ def test_with_cache_adds_the_flag_once():
 def test_a_warm_cache_gives_the_same_run(tmp_path):
     flags = "--env CartPole-v1 --policy gru --units 8 --num-envs 2 --steps-per-env 32 --total-steps 64"
     flags += " --epochs 2 --minibatches 2"
-    env = with_cache(dict(os.environ), str(tmp_path / "cache"))
+    env = with_cache({**os.environ, "TF_XLA_FLAGS": without_cache_flag()}, str(tmp_path / "cache"))
     curves = []
     for name in ("cold", "warm"):
         cmd = [sys.executable, "-m", "derl_rnn.run", *flags.split(), "--logdir", str(tmp_path), "--run-name", name]

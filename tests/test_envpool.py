@@ -58,6 +58,7 @@ def test_truncation_keeps_the_final_observation_and_starts_a_new_episode():
     pool.close()
 
 
+@pytest.mark.slow
 def test_the_runner_stores_only_real_steps_and_ppo_updates_on_them():
     t = trainer("--vec-env", "envpool", "--num-envs", "4", "--norm-obs", "false", "--total-steps", "512")
     t.runner.reset(seed=0)

@@ -72,10 +72,10 @@ def test_every_backend_steps_as_gymnasiums_sync_vector_env(spec, vec_env):
 @pytest.mark.parametrize(
     "spec, steps",
     [
-        (EnvSpec("InvertedPendulum-v5"), 3000),  # random actions: episodes of a few steps, terminated
+        pytest.param(EnvSpec("InvertedPendulum-v5"), 3000, marks=pytest.mark.slow),  # random actions: short episodes
         (EnvSpec("InvertedPendulum-v5", {"max_episode_steps": 7}, mask_obs=(2,), reward="cartpole-report"), 600),
         (EnvSpec("InvertedPendulum-v5", {"reset_noise_scale": 0.1}, obs_extras=True), 600),
-        (EnvSpec("InvertedDoublePendulum-v5"), 3000),
+        pytest.param(EnvSpec("InvertedDoublePendulum-v5"), 3000, marks=pytest.mark.slow),
         (EnvSpec("InvertedDoublePendulum-v5", {"max_episode_steps": 9, "healthy_reward": 3.0}), 600),
     ],
 )

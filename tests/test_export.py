@@ -18,7 +18,7 @@ from derl_rnn.export import ONNX_FILE, main
 from derl_rnn.run_files.run_folder import write_config
 from tests.helpers import config, requires_extra, saved_run
 
-STEPS = 1000
+STEPS = 300  # an untrained policy fails within ~10 steps: 300 steps cross many resets
 PROBES = 256  # a batch of observations and states
 # every kind on the MuJoCo cart-pole, each fixed-step solver and the adjoint once, a masked and a
 # discrete policy without normalisation
@@ -104,7 +104,7 @@ def perturb(t):
     policy.pi_head.bias.assign(-out.mean(0) * 2 / out.std())
 
 
-QUICK = ("gru", "lstm-masked", "gru-discrete")  # the quick loop's: a state, a mask, a discrete action
+QUICK = ("lstm-masked",)  # the quick loop's: a state and a mask
 
 
 def case_params() -> list:

@@ -609,6 +609,7 @@ def test_non_finite_actions_are_blamed_on_acting():
         t.runner.collect(4)
 
 
+@pytest.mark.slow
 def test_reinforce_ends_exactly_on_its_total(tmp_path):
     """Envs play episodes of different lengths; the last update cuts some short to end on the total."""
     flags = "--alg reinforce --env CartPole-v1 --num-envs 3 --units 4 --total-steps 99 --steps-per-env 200"

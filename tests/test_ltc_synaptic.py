@@ -140,7 +140,7 @@ def test_initial_values_are_ncps_ranges():
     "solver,grad",
     [
         ("rk4", "bptt"),
-        ("rk4", "adjoint"),
+        pytest.param("rk4", "adjoint", marks=SLOW),  # the adjoint's backward solve: seconds
         ("euler", "bptt"),
         ("semi_implicit", "bptt"),
         pytest.param("dopri", "bptt", marks=SLOW),
@@ -162,7 +162,7 @@ def test_gradients_match_finite_differences(solver, grad):
     assert abs(analytic - numeric) <= tol * abs(numeric), (analytic, numeric)
 
 
-@pytest.mark.parametrize("solver", ["rk4", pytest.param("dopri", marks=SLOW), "euler"])
+@pytest.mark.parametrize("solver", [pytest.param("rk4", marks=SLOW), pytest.param("dopri", marks=SLOW), "euler"])
 def test_adjoint_matches_bptt(solver):
     """All gradients, adjoint vs bptt, from a zero state: rk4 (12 unfolds; 2.5e-4 at 6) and dopri
     to 1e-4, euler (first order) loosely."""

@@ -23,6 +23,7 @@ def test_an_unregistered_kind_is_refused_with_the_kinds_there_are():
         PPOConfig(policy="leaky")
 
 
+@pytest.mark.slow
 def test_a_registered_cell_is_a_policy_and_a_critic_and_trains(toy, tmp_path):
     cfg = config(*TINY, "--policy", toy, "--critic", toy, "--units", "8", "--seq-len", "4", "--total-steps", "128")
     assert cfg.actor_critic == (toy, toy)

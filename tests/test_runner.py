@@ -92,7 +92,7 @@ def test_masked_observation_entries_are_zero_and_async_envs_agree():
 @pytest.mark.parametrize(
     "env, where",
     [
-        ("InvertedPendulum-v5", ["--vec-env", "async"]),
+        pytest.param("InvertedPendulum-v5", ["--vec-env", "async"], marks=pytest.mark.slow),  # subprocesses
         ("tests.toy_envs:CountdownTrunc-v0", ["--vec-env", "async"]),
         ("InvertedPendulum-v5", ["--vec-env", "mujoco"]),
     ],

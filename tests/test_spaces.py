@@ -199,6 +199,7 @@ def test_images_are_stored_as_uint8_and_only_float_boxes_are_normalised():
     assert set(norm.state()) == {"pos.mean", "pos.var", "pos.count"}
 
 
+@pytest.mark.slow
 def test_async_envs_give_the_in_process_dict_rollout():
     flags = [*QUICK, "--env", ENV + "CueAndSign-v0", "--drop-obs", "mission", "--policy", "gru", "--num-envs", "4"]
     rollouts = []

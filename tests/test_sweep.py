@@ -12,6 +12,7 @@ from derl_rnn.config import CONFIG_FORMAT, ReinforceConfig
 from derl_rnn.run_files import checkpoint, run_folder
 from derl_rnn.studies.launcher import launch
 from derl_rnn.studies.runs import RunSpec, plan
+from tests.conftest import without_cache_flag
 
 
 def fake_run(root, name, saved_total, progress_steps, saved_step=None):
@@ -52,10 +53,12 @@ def test_plan_for_each_state_of_a_run_folder(tmp_path):
 
 
 @pytest.mark.slow
-def test_quick_experiment_then_relaunch_skips_then_resumes(tmp_path, capsys):
+def test_quick_experiment_then_relaunch_skips_then_resumes(tmp_path, capsys, monkeypatch):
     """The blog's experiment at its --quick size (one seed of 20k steps, through the launcher);
     launched again nothing retrains; asked for more steps a run continues."""
     import experiments.acrobot_gru_reinforce as acrobot
+
+    monkeypatch.setenv("TF_XLA_FLAGS", without_cache_flag())  # the launcher's own cache, not the suite's
 
     root = str(tmp_path)
     quick = ["--quick", "--root", root, "--settings", "blog", "--seeds", "1"]

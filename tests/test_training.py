@@ -85,6 +85,7 @@ def test_cores_confine_every_thread_of_the_process():
             os.sched_setaffinity(t, cores)
 
 
+@pytest.mark.slow
 def test_saved_policy_loads_without_the_trainer(tmp_path):
     from tests.helpers import trainer
 

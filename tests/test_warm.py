@@ -3,6 +3,8 @@ compiled, and a run computes the same numbers warm as cold."""
 
 import dataclasses
 
+import pytest
+
 import derl_rnn
 from derl_rnn.trainers import warm
 from tests.helpers import config
@@ -27,15 +29,15 @@ def train(tmp_path, name: str, cfg) -> list[dict]:
     return without_wall_clock(rows(derl_rnn.train(dataclasses.replace(cfg, logdir=str(tmp_path), run_name=name))))
 
 
+@pytest.mark.slow
 def test_a_warm_run_computes_what_a_cold_one_does(tmp_path):
-    flags = ()
     warm.clear()
-    cold = train(tmp_path, "cold", settings(*flags, seed=1))
-    compiled = kept(settings(*flags))
+    cold = train(tmp_path, "cold", settings(seed=1))
+    compiled = kept(settings())
     assert compiled is not None
-    other = train(tmp_path, "other", settings(*flags, seed=2))  # warm, another seed
-    again = train(tmp_path, "again", settings(*flags, seed=1))  # warm, the first seed again
-    assert kept(settings(*flags)) is compiled  # one set of programs served all three
+    other = train(tmp_path, "other", settings(seed=2))  # warm, another seed
+    again = train(tmp_path, "again", settings(seed=1))  # warm, the first seed again
+    assert kept(settings()) is compiled  # one set of programs served all three
     assert again == cold and other != cold
 
 
@@ -53,3 +55,12 @@ def test_a_session_keeps_the_programs_of_its_last_few_settings():
         warm.keep(cfg, object())
     assert [kept(c) is not None for c in cfgs] == [False, True, True]
     warm.clear()
+
+
+def test_the_loop_is_chosen_by_the_config_and_an_overlapped_run_is_never_warm():
+    from derl_rnn.trainer import Trainer
+    from derl_rnn.trainers import trainer_class
+    from derl_rnn.trainers.overlapped import OverlappedTrainer
+
+    assert trainer_class(settings()) is Trainer and trainer_class(settings(), warm=True) is warm.WarmTrainer
+    assert trainer_class(settings("--overlap", "true"), warm=True) is OverlappedTrainer
