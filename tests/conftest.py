@@ -55,16 +55,21 @@ def pytest_configure_node(node):
 
 
 # files whose module fixtures train: all of a file's tests on one worker, so the fixture trains once
-ONE_WORKER = {"test_analysis", "test_export", "test_faults", "test_ray", "test_readme", "test_spaces"}
+ONE_WORKER = ("test_faults", "test_export", "test_spaces", "test_readme", "test_analysis", "test_ray")  # longest first
 
 
 @pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(items):
-    """Before xdist reads the groups; every other test goes to whichever worker is free."""
+    """Before xdist reads the groups; every other test goes to whichever worker is free. The
+    longest work is handed out first (the grouped files, then the slow tests), so that the quick
+    tests fill the gaps at the end instead of one worker waiting for the other's last group."""
     for item in items:
         name = item.module.__name__.rsplit(".", 1)[-1]
         if name in ONE_WORKER:
             item.add_marker(pytest.mark.xdist_group(name))
+    grouped = {name: i for i, name in enumerate(ONE_WORKER)}
+    module = lambda item: item.module.__name__.rsplit(".", 1)[-1]  # noqa: E731
+    items.sort(key=lambda item: (grouped.get(module(item), len(grouped)), item.get_closest_marker("slow") is None))
 
 
 @pytest.hookimpl(tryfirst=True)

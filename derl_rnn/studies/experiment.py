@@ -31,9 +31,10 @@ K = TypeVar("K")
 # The report's PPO settings on the MuJoCo cart-pole; the rest are derl_rnn's PPO defaults
 # (2048-step rollouts, 10 epochs x 32 minibatches, clip 0.2, Adam eps 1e-5, lr annealed to 0).
 REPORT_PPO = "cartpole-report"  # the report's PPO settings and reward, a preset (derl_rnn/presets/cartpole.py)
-# the smoke-test size: tiny rollouts and a cheap ODE step, so a run compiles and trains in seconds
+# the smoke-test size: tiny rollouts, a cheap ODE step and no XLA (whose compile would be most of a
+# tiny run's time), so a run starts and trains in seconds
 TINY_PPO: dict[str, Any] = dict(
-    num_envs=2, steps_per_env=64, epochs=2, minibatches=2, ode=OdeOptions(solver="euler", unfolds=1)
+    num_envs=2, steps_per_env=64, epochs=2, minibatches=2, ode=OdeOptions(solver="euler", unfolds=1), jit=False
 )
 CONVERGED_LENGTH = 950.0  # the mean episode length (of 1000 at most) that counts as solved
 IQM_COLUMNS = ("IQM steps to 950 [95% CI]", "IQM final mean length [95% CI]")
