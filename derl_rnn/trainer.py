@@ -90,7 +90,14 @@ class Trainer:
     nothing until ``train``, so bad input or a corrupt folder fails here with the folder unchanged.
     A folder without a checkpoint (stopped before its first one) has nothing to resume: it starts over."""
 
+    overlaps = False  # whether this loop runs the update beside the next rollout (``--overlap``)
+
     def __init__(self, cfg: TrainConfig, run_dir: str, resume: bool = False):
+        if cfg.overlap != self.overlaps:  # a config must not be trained by a loop that ignores its --overlap
+            raise ValueError(
+                f"--overlap {str(cfg.overlap).lower()} is not what {type(self).__name__} runs: build the loop "
+                "with derl_rnn.trainers.trainer_class(cfg)"
+            )
         self.cfg, self.run_dir = cfg, run_dir
         use_cores(cfg.cores)  # first: the threads TensorFlow starts with its first op inherit the cores
         use_threads(cfg.threads)  # and it fixes their number then

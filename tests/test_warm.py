@@ -64,3 +64,10 @@ def test_the_loop_is_chosen_by_the_config_and_an_overlapped_run_is_never_warm():
 
     assert trainer_class(settings()) is Trainer and trainer_class(settings(), warm=True) is warm.WarmTrainer
     assert trainer_class(settings("--overlap", "true"), warm=True) is OverlappedTrainer
+
+
+def test_a_loop_refuses_a_config_whose_overlap_it_would_ignore():
+    from derl_rnn.trainer import Trainer
+
+    with pytest.raises(ValueError, match="--overlap true is not what Trainer runs"):
+        Trainer(settings("--overlap", "true"), "/nonexistent")

@@ -71,6 +71,8 @@ class Overlap:
 class OverlappedTrainer(Trainer):
     """The loop with each update beside the next rollout; a stop drops the rollout not yet trained on."""
 
+    overlaps = True
+
     def build_parts(
         self, policy: ActorCritic, spaces: tuple[gym.Space, gym.Space], actor: ActorCritic | None = None
     ) -> Parts:

@@ -44,7 +44,7 @@ from derl_rnn.cli import parse_config  # noqa: E402
 from derl_rnn.envs.make import sync_vec_env  # noqa: E402
 from derl_rnn.envs.spec import EnvSpec  # noqa: E402
 from derl_rnn.envs.vec_env import make_backend  # noqa: E402
-from derl_rnn.trainer import Trainer  # noqa: E402
+from derl_rnn.trainers import trainer_class  # noqa: E402
 
 ROLLOUT = 2048  # env steps per rollout, as the default PPO settings
 
@@ -74,7 +74,7 @@ def measure(policy: str, num_envs: int, vec_env: str, env: str, repeats: int, ex
     flags = ["--policy", policy, "--num-envs", str(num_envs), "--vec-env", vec_env, "--env", env, *total, *extra]
     cfg = dataclasses.replace(parse_config(flags)[0], steps_per_env=steps_per_env)
     with tempfile.TemporaryDirectory() as run_dir:
-        trainer = Trainer(cfg, run_dir)
+        trainer = trainer_class(cfg)(cfg, run_dir)  # --extra '--overlap true': the overlapped loop
         runner = trainer.runner
         runner.reset(seed=0)
 
