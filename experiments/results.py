@@ -57,7 +57,11 @@ SECTIONS: list[tuple[str, list[tuple[str, str, str]]]] = [
         ("masked_cartpole", "`--mask-obs 2,3`, 16 units, L = 8, 400k steps", "python experiments/masked_cartpole.py")]),
     ("A wired policy on the cart-pole", [
         ("wired_ncp", "AutoNCP 19 beside fully connected cells", "python experiments/wired_ncp.py")]),
-    ("POPGym", [("popgym_controls", "Controls: one flag changed for every run, in a root of their own",
+    ("POPGym", [
+        ("popgym_means", "Each model over the Easy envs where every model has 3 seeds (the first 3 of each): the mean "
+         "and the IQM MMER, 95% stratified-bootstrap intervals; the paper's means: not in a source read here",
+         "python experiments/popgym_means.py --results-csv experiments/results/popgym_means.csv"),
+        ("popgym_controls", "Controls: one flag changed for every run, in a root of their own",
                  "python experiments/popgym_memory.py --root ROOT2 --envs ENV --policies P --seeds N FLAG "
                  "--results-csv experiments/results/popgym_controls.csv")]),
     ("MiniGrid's Memory", [
@@ -271,7 +275,7 @@ def cell(group: Group, metric: str) -> str:
 
 def header(metric: str, interval: bool) -> str:
     text = metric.replace("steps_per_s", "steps/s").replace("_", " ").replace("iqm", "IQM").replace("mmer", "MMER")
-    return text + (" [95% CI]" if metric.startswith("iqm_") else " [range]") * interval
+    return text + (" [95% CI]" if metric.startswith(("iqm_", "mean_")) else " [range]") * interval
 
 
 def table(head: list[str], body: list[list[str]]) -> list[str]:

@@ -160,3 +160,22 @@ def test_without_stored_iqms_rliable_computes_them_and_without_rliable_the_page_
     assert results.main([]) == 2
     assert "rliable" in capsys.readouterr().out
     assert not (tmp_path / "RESULTS.md").exists()
+
+
+def test_the_easy_means_take_only_the_envs_every_model_has_and_their_first_seeds():
+    pytest.importorskip("rliable", reason="needs the extra 'stats' (pip install -e \".[stats]\")")
+    from experiments.popgym_means import easy_means
+    from experiments.results import POPGYM_MODELS
+
+    def row(env, model, seed, value):
+        return dict(env=env, model=model, seed=str(seed), steps="500224", metric="mmer", value=str(value))
+
+    rows = [row("popgym-AEasy", m, s, 0.5 if m == "MLP" else 0.9) for m in POPGYM_MODELS for s in range(3)]
+    rows += [row("popgym-AEasy", "GRU", 3, -1.0)]  # a fourth seed: left out, as the other models have 3
+    rows += [row("popgym-BEasy", m, s, 0.0) for m in POPGYM_MODELS[:-1] for s in range(3)]  # no LMU: left out
+    rows += [row("popgym-AMedium", m, s, 0.0) for m in POPGYM_MODELS for s in range(3)]  # not Easy
+    means = {(r["model"], r["metric"]): r["value"] for r in easy_means(rows)}
+    assert {r["env"] for r in easy_means(rows)} == {"Easy: AEasy"}
+    assert means["MLP", "mean_mmer"] == pytest.approx(0.5) and means["GRU", "mean_mmer"] == pytest.approx(0.9)
+    assert means["GRU", "iqm_mmer_lo"] == pytest.approx(0.9) == means["GRU", "iqm_mmer_hi"]
+    assert easy_means(rows[: -3 * len(POPGYM_MODELS)], seeds=4) == []

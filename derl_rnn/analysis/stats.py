@@ -49,20 +49,29 @@ def _numpy_seeded(seed: int) -> Iterator[None]:
         np.random.set_state(saved)
 
 
-def iqm_ci(scores: np.ndarray | Sequence, reps: int = REPS, seed: int = 0) -> tuple[float, float, float]:
-    """(IQM, lower, upper end of its 95% stratified-bootstrap interval) of ``scores``: runs x tasks,
-    or one value per run of a single task."""
+def interval(
+    scores: np.ndarray | Sequence, aggregate: str = "iqm", reps: int = REPS, seed: int = 0
+) -> tuple[float, float, float]:
+    """(the aggregate, lower, upper end of its 95% stratified-bootstrap interval) of ``scores``: runs
+    x tasks, or one value per run of a single task; ``aggregate`` is rliable's "iqm" or "mean"."""
     from rliable import library, metrics
 
+    function = {"iqm": metrics.aggregate_iqm, "mean": metrics.aggregate_mean}[aggregate]
     with warnings.catch_warnings(), _numpy_seeded(seed):  # arch warns of its future API when rliable seeds it
         warnings.simplefilter("ignore", FutureWarning)
-        point, interval = library.get_interval_estimates(
+        point, bounds = library.get_interval_estimates(
             {"x": _runs_by_tasks(scores)},
-            lambda s: np.array([metrics.aggregate_iqm(s)]),
+            lambda s: np.array([function(s)]),
             reps=reps,
             random_state=np.random.RandomState(seed),
         )
-    return float(point["x"][0]), float(interval["x"][0, 0]), float(interval["x"][1, 0])
+    return float(point["x"][0]), float(bounds["x"][0, 0]), float(bounds["x"][1, 0])
+
+
+def iqm_ci(scores: np.ndarray | Sequence, reps: int = REPS, seed: int = 0) -> tuple[float, float, float]:
+    """(IQM, lower, upper end of its 95% stratified-bootstrap interval) of ``scores``: runs x tasks,
+    or one value per run of a single task."""
+    return interval(scores, "iqm", reps, seed)
 
 
 def format_ci(point: float, low: float, high: float, digits: int = 0) -> str:
