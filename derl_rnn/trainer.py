@@ -111,7 +111,7 @@ class Trainer:
         self.obs_norm = ObsNormalizer(fresh.parts, enabled=cfg.norm_obs)
         self.reward_scaler = RewardScaler(cfg.num_envs, cfg.gamma, enabled=cfg.norm_reward)
         self.rng = np.random.default_rng(cfg.seed)
-        self.parts = parts = self.build_parts(fresh, spaces)
+        parts = self.build_parts(fresh, spaces)
         self.policy, self.alg, self.generator, self.runner = parts.policy, parts.alg, parts.generator, parts.runner
         self.env_steps = self.update = 0
         self.saved_env_steps: int | None = None  # the env steps of the folder's checkpoint; None: it has none
